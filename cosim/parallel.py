@@ -135,6 +135,122 @@ class _Slot:
         self.executor.shutdown(wait=True, cancel_futures=True)
 
 
+class WorkerPool:
+    """``workers`` spawned worker processes, started when the pool is made; :meth:`map` runs tasks on
+    them, once.
+
+    Making the pool first and mapping later lets the caller prepare its tasks while the workers
+    start (a spawned worker takes ~0.5-1 s to import its code).
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes (at least 1).
+    initializer, initargs : optional
+        Called once in each worker process when it starts.
+    """
+
+    def __init__(self, workers, initializer=None, initargs=()):
+        self._context = multiprocessing.get_context("spawn")
+        self._initializer, self._initargs = initializer, initargs
+        self._slots = []
+        try:
+            for _ in range(max(1, int(workers))):
+                self._slots.append(self._new_slot())
+        except BaseException:
+            self.kill()
+            raise
+
+    def _new_slot(self):
+        return _Slot(self._context, self._initializer, self._initargs)
+
+    def kill(self):
+        """Stop every worker now, without waiting for its task."""
+        for slot in self._slots:
+            slot.kill()
+        self._slots = []
+
+    def close(self):
+        """Let the workers finish their task and exit."""
+        for slot in self._slots:
+            slot.close()
+        self._slots = []
+
+    def map(self, fn, tasks):
+        """Run ``fn(task)`` for every task; yield :class:`TaskOutcome` objects as they finish.
+
+        See :func:`map_tasks`. The pool is closed when the generator ends (killed when it is closed
+        early or raises).
+        """
+        slots = self._slots
+        pending = iter(enumerate(tasks))
+        task_of = {}
+        try:
+            for slot in slots:
+                slot.wait_ready()
+            idle = list(slots)
+            busy = {}
+            exhausted = False
+            while True:
+                while idle and not exhausted:
+                    try:
+                        index, task = next(pending)
+                    except StopIteration:
+                        exhausted = True
+                        break
+                    slot = idle.pop()
+                    slot.index, slot.started = index, time.perf_counter()
+                    task_of[index] = task
+                    try:
+                        slot.future = slot.executor.submit(_call, fn, task)
+                    except BrokenProcessPool:
+                        # The worker died while idle; replace it and retry this task on the new one.
+                        slots.remove(slot)
+                        slot.discard()
+                        slot = self._new_slot().wait_ready()
+                        slots.append(slot)
+                        slot.index, slot.started = index, time.perf_counter()
+                        slot.future = slot.executor.submit(_call, fn, task)
+                    busy[slot.future] = slot
+                if not busy:
+                    return
+                done, _ = cf.wait(list(busy), return_when=cf.FIRST_COMPLETED)
+                for future in done:
+                    slot = busy.pop(future)
+                    task = task_of.pop(slot.index)
+                    wall_s = time.perf_counter() - slot.started
+                    try:
+                        ok, value, error, detail = future.result()
+                        outcome = TaskOutcome(slot.index, task, ok, value, error, detail, False, slot.worker, wall_s)
+                        idle.append(slot)
+                    except BrokenProcessPool:
+                        outcome = TaskOutcome(slot.index, task, False, None,
+                                              f"worker lost: process {slot.worker} died while running this task",
+                                              None, True, slot.worker, wall_s)
+                        slots.remove(slot)
+                        slot.discard()
+                        fresh = self._new_slot().wait_ready()
+                        slots.append(fresh)
+                        idle.append(fresh)
+                    except Exception as exc:  # e.g. the task or its result could not be pickled
+                        outcome = TaskOutcome(slot.index, task, False, None, f"{type(exc).__name__}: {exc}",
+                                              traceback.format_exc(), False, slot.worker, wall_s)
+                        idle.append(slot)
+                    yield outcome
+        except BaseException:
+            self.kill()
+            raise
+        finally:
+            self.close()
+
+
+def pool_size(workers, n_tasks=None):
+    """Worker processes to start: ``workers`` (default ``os.cpu_count()``), at least 1, and no more
+    than ``n_tasks`` when that is known (no idle processes to start for a short list)."""
+    workers = max(1, int(workers or os.cpu_count() or 1))
+    return workers if n_tasks is None else min(workers, max(1, int(n_tasks)))
+
+
 def map_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], workers: int | None = None,
               initializer: Callable | None = None, initargs: tuple = ()) -> Iterator[TaskOutcome]:
     """Run ``fn(task)`` for every task on ``workers`` spawned processes; yield outcomes as they finish.
@@ -162,71 +278,5 @@ def map_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], workers: int | Non
     Closing the generator early (``break``, an exception, Ctrl-C in the caller) kills the worker
     processes at once; outcomes already yielded are unaffected.
     """
-    workers = max(1, int(workers or os.cpu_count() or 1))
-    if hasattr(tasks, "__len__"):
-        workers = min(workers, max(1, len(tasks)))   # no idle processes to start for a short list
-    context = multiprocessing.get_context("spawn")
-    pending = iter(enumerate(tasks))
-    task_of = {}
-    slots = []
-    try:
-        slots = [_Slot(context, initializer, initargs) for _ in range(workers)]
-        for slot in slots:
-            slot.wait_ready()
-        idle = list(slots)
-        busy = {}
-        exhausted = False
-        while True:
-            while idle and not exhausted:
-                try:
-                    index, task = next(pending)
-                except StopIteration:
-                    exhausted = True
-                    break
-                slot = idle.pop()
-                slot.index, slot.started = index, time.perf_counter()
-                task_of[index] = task
-                try:
-                    slot.future = slot.executor.submit(_call, fn, task)
-                except BrokenProcessPool:
-                    # The worker died while idle; replace it and retry this task on the new one.
-                    slots.remove(slot)
-                    slot.discard()
-                    slot = _Slot(context, initializer, initargs).wait_ready()
-                    slots.append(slot)
-                    slot.index, slot.started = index, time.perf_counter()
-                    slot.future = slot.executor.submit(_call, fn, task)
-                busy[slot.future] = slot
-            if not busy:
-                return
-            done, _ = cf.wait(list(busy), return_when=cf.FIRST_COMPLETED)
-            for future in done:
-                slot = busy.pop(future)
-                task = task_of.pop(slot.index)
-                wall_s = time.perf_counter() - slot.started
-                try:
-                    ok, value, error, detail = future.result()
-                    outcome = TaskOutcome(slot.index, task, ok, value, error, detail, False, slot.worker, wall_s)
-                    idle.append(slot)
-                except BrokenProcessPool:
-                    outcome = TaskOutcome(slot.index, task, False, None,
-                                          f"worker lost: process {slot.worker} died while running this task",
-                                          None, True, slot.worker, wall_s)
-                    slots.remove(slot)
-                    slot.discard()
-                    fresh = _Slot(context, initializer, initargs).wait_ready()
-                    slots.append(fresh)
-                    idle.append(fresh)
-                except Exception as exc:  # e.g. the task or its result could not be pickled
-                    outcome = TaskOutcome(slot.index, task, False, None, f"{type(exc).__name__}: {exc}",
-                                          traceback.format_exc(), False, slot.worker, wall_s)
-                    idle.append(slot)
-                yield outcome
-    except BaseException:
-        for slot in slots:
-            slot.kill()
-        slots = []
-        raise
-    finally:
-        for slot in slots:
-            slot.close()
+    n_tasks = len(tasks) if hasattr(tasks, "__len__") else None
+    yield from WorkerPool(pool_size(workers, n_tasks), initializer, initargs).map(fn, tasks)

@@ -51,6 +51,15 @@ def default_run_dir(scenario):
     return PROJECT_ROOT / "reports" / "runs" / scenario.name
 
 
+def design_key(scenario):
+    """What decides the design a scenario flies: ``("artifact", path)`` or ``("gains", name)``.
+
+    Runs with equal keys fly the same design, so a campaign builds each key's design once.
+    """
+    path = scenario.artifact_path()
+    return ("artifact", str(path)) if path is not None else ("gains", scenario.controller.gains)
+
+
 def load_design(scenario):
     """The design the scenario flies: its artifact file, or ``build_design(gains)``.
 
@@ -58,7 +67,8 @@ def load_design(scenario):
     -------
     (design_arrays, design_json, source) : dict, dict, str
         Matrices as numpy arrays (for the controller and linear plants), the JSON form (for the run
-        folder), and where it came from.
+        folder), and where it came from. This triple is what ``design=`` of :func:`fly_scenario`
+        and :func:`run_scenario` takes.
     """
     import json
 
@@ -159,8 +169,11 @@ def _twin_columns(table, flight, prefix):
         table[f"{prefix}.{name}"] = values
 
 
-def fly_scenario(scenario, progress=None):
+def fly_scenario(scenario, progress=None, design=None):
     """Design, trim and fly the three flights; nothing is written.
+
+    ``design``: the triple of :func:`load_design` for this scenario when the caller has it already
+    (a campaign builds it once for all its runs); by default it is loaded here.
 
     Returns
     -------
@@ -179,7 +192,7 @@ def fly_scenario(scenario, progress=None):
     from cosim.faults import FaultHooks
     from cosim.references import reference_series
 
-    design, design_json, design_source = load_design(scenario)
+    design, design_json, design_source = load_design(scenario) if design is None else design
     ctrl_rate = scenario.timing.controller_rate_hz
     n_ticks = scenario.n_control_steps + 1
     reference = reference_series(scenario.reference, 1.0 / ctrl_rate, n_ticks)
@@ -281,7 +294,23 @@ def build_manifest(scenario, flown):
     }
 
 
-def run_scenario(scenario, out_dir=None, progress=None, write_report=True):
+def measure_scenario(scenario, progress=None, design=None):
+    """Fly ``scenario`` (:func:`fly_scenario`) and compute its metrics; nothing is written.
+
+    Returns
+    -------
+    (flown, metrics) : dict, dict
+        What :func:`fly_scenario` returns, and the metrics as in ``metrics.json``.
+    """
+    from cosim.metrics import compute_metrics
+
+    flown = fly_scenario(scenario, progress=progress, design=design)
+    metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"])
+    metrics["twins"] = flown["twins"]
+    return flown, metrics
+
+
+def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None):
     """Fly ``scenario`` and write its run folder.
 
     Parameters
@@ -294,6 +323,8 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True):
         process.
     write_report : bool
         Also write ``report.html``.
+    design : tuple, optional
+        The triple of :func:`load_design`, when the caller has built it already.
 
     Returns
     -------
@@ -301,13 +332,9 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True):
         A diverged run still returns (status "diverged") with its folder written; a bad input,
         a trim failure or an interruption raises and leaves no folder.
     """
-    from cosim.metrics import compute_metrics
-
     run_dir = Path(out_dir) if out_dir is not None else default_run_dir(scenario)
-    flown = fly_scenario(scenario, progress=progress)
+    flown, metrics = measure_scenario(scenario, progress=progress, design=design)
     table = flown["table"]
-    metrics = compute_metrics(table, scenario, flown["status"], surface_limits=flown["surface_limits"])
-    metrics["twins"] = flown["twins"]
     manifest = build_manifest(scenario, flown)
     with atomic_folder(run_dir) as tmp:
         table.to_parquet(tmp / "timeseries.parquet", index=False)

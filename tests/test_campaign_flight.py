@@ -20,11 +20,13 @@ import pytest
 from cosim import PROJECT_ROOT
 from cosim.campaign.run import run_campaign
 from cosim.campaign.spec import load_campaign
-from cosim.campaign.worker import without_execution_columns, execute_run
+from cosim.campaign.worker import execute_run, make_task, without_execution_columns
 
 BASE = PROJECT_ROOT / "campaigns" / "base" / "stabilizer_runaway.toml"
 DURATION_S = 6.0          # long enough for a runaway started at 1-3 s to move the stabilizer
 CRASH_AT = {"faults[0].rate_deg_s": 1.0, "faults[0].start_s": 1.0}
+#: What building a design imports; a campaign worker flies the design its parent built, without these.
+DESIGN_CODE = ("cvxpy", "control", "cosim.design.pipeline")
 
 
 def crashing_flight(task):
@@ -32,6 +34,13 @@ def crashing_flight(task):
     if task["values"] == CRASH_AT:
         os.kill(os.getpid(), signal.SIGKILL)
     return execute_run(task)
+
+
+def flight_noting_imports(task):
+    """The real run; its row also names the design-code modules its worker process has imported."""
+    row = execute_run(task)
+    row["design_code_imported"] = ",".join(m for m in DESIGN_CODE if m in sys.modules)
+    return row
 
 
 def small_campaign(tmp_path, keep=False):
@@ -83,6 +92,23 @@ def test_dask_cluster_gives_the_same_rows(local_result, dask_cluster, tmp_path):
     assert remote.executed == 4
     # Same code, same inputs, same JSBSim build: the flights are bit-identical wherever they ran.
     pd.testing.assert_frame_equal(without_execution_columns(local.table), without_execution_columns(remote.table), check_exact=True)
+
+
+def test_workers_fly_the_design_built_once_in_the_parent(local_result, tmp_path):
+    campaign, reference = local_result
+    result = run_campaign(campaign, tmp_path / "out", workers=1, progress=False, write_report=False,
+                          run_fn=flight_noting_imports)
+    assert list(result.table["design_code_imported"]) == [""] * 4
+    rows = without_execution_columns(result.table).drop(columns=["design_code_imported"])
+    pd.testing.assert_frame_equal(rows, without_execution_columns(reference.table), check_exact=True)
+    # The campaign records the one design its runs flew, as each run's manifest names it.
+    kept = json.loads((reference.out_dir / "runs" / campaign.runs[0].run_id / "manifest.json").read_text())
+    recorded = json.loads((result.out_dir / "campaign.json").read_text())["designs"]
+    assert recorded == [{"source": kept["design"]["source"], "hash": kept["design"]["hash"], "gains": "paper"}]
+    # A task without a design (as before this was built in the parent) gives the same row.
+    alone = execute_run(make_task(campaign, campaign.runs[0], tmp_path / "alone", design=None))
+    for key in ("status", "fpa_max_dev_from_nominal_deg", "fpa_rms_error_deg", "scenario_hash"):
+        assert alone[key] == reference.table.iloc[0][key]
 
 
 def test_killed_worker_recorded_then_resume_recomputes_only_the_lost(local_result, tmp_path):

@@ -22,24 +22,33 @@ import uuid
 from concurrent.futures import CancelledError
 
 from cosim.errors import InputError
-from cosim.parallel import TaskOutcome, map_tasks
+from cosim.parallel import TaskOutcome, WorkerPool, pool_size
 
 
 class LocalExecutor:
     """``workers`` spawned worker processes on this machine (default: one per core)."""
 
     def __init__(self, workers=None):
-        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self.workers = pool_size(workers)
+        self._pool = None
 
     def describe(self):
         return {"kind": "local", "workers": self.workers}
 
+    def start(self, n_tasks):
+        """Start the worker processes for ``n_tasks`` runs now; :meth:`map` then uses them."""
+        if self._pool is None:
+            self._pool = WorkerPool(pool_size(self.workers, n_tasks), initializer=setup_local_worker)
+
     def map(self, fn, tasks):
-        yield from map_tasks(fn, tasks, workers=min(self.workers, max(1, len(tasks))),
-                             initializer=setup_local_worker)
+        self.start(len(tasks))
+        pool, self._pool = self._pool, None
+        yield from pool.map(fn, tasks)
 
     def close(self):
-        pass
+        if self._pool is not None:   # started, never mapped (the tasks could not be made)
+            self._pool.kill()
+            self._pool = None
 
 
 class DaskExecutor:
@@ -61,6 +70,9 @@ class DaskExecutor:
     def describe(self):
         info = self.client.scheduler_info()
         return {"kind": "dask", "scheduler": self.address, "workers": len(info.get("workers", {}))}
+
+    def start(self, n_tasks):
+        """Nothing to start: the cluster's workers are running already."""
 
     def map(self, fn, tasks):
         from distributed import as_completed
@@ -108,18 +120,23 @@ def setup_local_worker():
     - standard output (file descriptor 1) to the null device: JSBSim prints a start-up banner from
       C++ each time an airframe is built, which would scroll the progress bar away once per run; a
       run's results go to its row and folder, never to stdout. Standard error is left alone;
-    - the flight code imported once here (numpy, scipy, pandas, pyarrow, jsbsim, and cvxpy through
-      the design package: ~1 s), so a worker's first run costs what every other run costs and the
-      pool is ready when it says so.
+    - the flight code imported once here (numpy, scipy, pandas, pyarrow, jsbsim: ~0.9 s), so a
+      worker's first run costs what every other run costs and the pool is ready when it says so.
+      The design code (cvxpy, python-control) is not needed: the parent builds each design once
+      and sends it with the runs (:func:`cosim.campaign.worker.designs_for`).
     """
     for name in _THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     os.close(devnull)
-    import cosim.design  # noqa: F401
+    import pandas  # noqa: F401 - the flight's table; imported at a run's first table otherwise
+    import scipy.signal  # noqa: F401 - the lock-step replay's lfilter, imported at a run's first replay
+    import cosim.design.artifact  # noqa: F401
+    import cosim.faults  # noqa: F401
     import cosim.metrics  # noqa: F401
     import cosim.plants.jsbsim_plant  # noqa: F401
+    import cosim.references  # noqa: F401
     import cosim.runner  # noqa: F401
     import cosim.scenario  # noqa: F401
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from cosim.campaign.executors import make_executor
 from cosim.campaign.store import ResultStore
-from cosim.campaign.worker import execute_run, failure_row, make_task
+from cosim.campaign.worker import designs_for, execute_run, failure_row, make_task
 from cosim.outputs import write_json_atomic
-from cosim.provenance import stamp
+from cosim.provenance import hash_object, stamp
 
 #: results.parquet is rewritten at most this often while runs complete (and always at the end).
 MERGE_INTERVAL_S = 2.0
@@ -65,21 +65,25 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
     store = ResultStore(out_dir, campaign.campaign_hash)
     order = [run.run_id for run in campaign.runs]
     done = _still_current(campaign, store)
-    todo = [make_task(campaign, run, out_dir) for run in campaign.runs if run.run_id not in done]
+    pending = [run for run in campaign.runs if run.run_id not in done]
     # Connect before writing anything, so a bad scheduler address leaves no folder behind.
-    executor = make_executor(workers, scheduler) if todo else None
+    executor = make_executor(workers, scheduler) if pending else None
     out_dir.mkdir(parents=True, exist_ok=True)
     manifest = {"campaign": campaign.as_dict(), "provenance": stamp(),
                 "started_utc": _now(), "state": "running", "runs_total": len(order),
-                "runs_skipped": len(order) - len(todo)}
+                "runs_skipped": len(order) - len(pending)}
     executed = failed_now = 0
     state = "interrupted"
     stream = None
-    bar = _progress_bar(progress, len(todo), campaign.name)
+    bar = _progress_bar(progress, len(pending), campaign.name)
     try:
         if executor is not None:
             manifest["executor"] = executor.describe()
             write_json_atomic(out_dir / "campaign.json", manifest)
+            executor.start(len(pending))   # the workers start while the designs are built here
+            designs = designs_for(campaign, pending)
+            manifest["designs"] = _design_provenance(designs.values())
+            todo = [make_task(campaign, run, out_dir, designs[run.run_id]) for run in pending]
             last_merge = time.monotonic()
             stream = executor.map(run_fn, todo)
             for outcome in stream:
@@ -113,7 +117,19 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
 
         write_campaign_report(out_dir / "report.html", table, campaign.as_dict() | {"keys": list(campaign.keys)},
                               manifest)
-    return CampaignResult(out_dir, len(order), len(order) - len(todo), executed, failed, table)
+    return CampaignResult(out_dir, len(order), len(order) - len(pending), executed, failed, table)
+
+
+def _design_provenance(designs):
+    """Each distinct design the runs fly: where it came from and the hash of its JSON form (as in
+    each run's manifest)."""
+    seen = {}
+    for design in designs:
+        if design is not None:
+            _, as_json, source = design
+            seen.setdefault(source, {"source": source, "hash": hash_object(as_json),
+                                     "gains": as_json.get("gains")})
+    return list(seen.values())
 
 
 def _still_current(campaign, store):

@@ -25,11 +25,40 @@ def without_execution_columns(table):
     return table.drop(columns=list(EXECUTION_COLUMNS)).reset_index(drop=True)
 
 
-def make_task(campaign, run, out_dir):
-    """The picklable task for one run of ``campaign`` (a spec.Campaign) writing under ``out_dir``."""
+def make_task(campaign, run, out_dir, design=None):
+    """The picklable task for one run of ``campaign`` (a spec.Campaign) writing under ``out_dir``.
+
+    ``design`` is the run's design as :func:`cosim.runner.load_design` returns it, built once in the
+    parent for every run that flies it (see :func:`designs_for`); None lets the worker load it.
+    """
     return {"run_id": run.run_id, "values": dict(run.values), "scenario": str(campaign.scenario_path),
             "overrides": dict(campaign.overrides), "run_dir": str(Path(out_dir).resolve() / "runs" / run.run_id),
-            "keep_time_series": campaign.keep_time_series, "campaign_hash": campaign.campaign_hash}
+            "keep_time_series": campaign.keep_time_series, "campaign_hash": campaign.campaign_hash,
+            "design": design}
+
+
+def designs_for(campaign, runs):
+    """``run_id -> design`` (the triple of :func:`cosim.runner.load_design`) for ``runs``, each distinct
+    design built once.
+
+    Workers then need neither the design code nor its imports (cvxpy, python-control: ~1 s per worker
+    process). A run whose scenario or design cannot be loaded here gets None, and its worker fails it
+    with the reason, as it would have anyway.
+    """
+    from cosim.runner import design_key, load_design
+    from cosim.scenario import load_scenario
+
+    built, out = {}, {}
+    for run in runs:
+        try:
+            scenario = load_scenario(campaign.scenario_path, {**campaign.overrides, **run.values})
+            key = design_key(scenario)
+            if key not in built:
+                built[key] = load_design(scenario)
+            out[run.run_id] = built[key]
+        except Exception:  # the worker meets the same error and records it in the run's row
+            out[run.run_id] = None
+    return out
 
 
 def execute_run(task):
@@ -47,24 +76,27 @@ def execute_run(task):
     row = base_row(task)
     run_dir = Path(task["run_dir"])
     try:
-        from cosim.runner import run_scenario
+        from cosim.runner import measure_scenario, run_scenario
         from cosim.scenario import load_scenario
 
         scenario = load_scenario(task["scenario"], {**task["overrides"], **task["values"]})
         row["scenario_hash"] = scenario.hash
         if run_dir.exists():
             shutil.rmtree(run_dir)   # a leftover of an interrupted attempt
-        result = run_scenario(scenario, run_dir, progress=False, write_report=False)   # the campaign has its own bar
-        row["status"] = str(result.status)
-        row["reason"] = "" if result.reason is None else str(result.reason)
-        metrics = {k: v for k, v in (result.metrics or {}).items() if k not in ("status", "reason")}
+        design = task.get("design")
+        if task["keep_time_series"]:   # the campaign has its own bar: none per run
+            result = run_scenario(scenario, run_dir, progress=False, write_report=False, design=design)
+            status, reason, metrics = result.status, result.reason, result.metrics
+        else:                          # only the row is kept: no run folder to write and delete
+            flown, metrics = measure_scenario(scenario, progress=False, design=design)
+            status, reason = flown["status"]["status"], flown["status"]["reason"]
+        row["status"] = str(status)
+        row["reason"] = "" if reason is None else str(reason)
+        metrics = {k: v for k, v in (metrics or {}).items() if k not in ("status", "reason")}
         row.update(flatten_metrics(metrics))   # status and reason are the run's, already in the row
     except Exception as exc:  # a crashed run is a recorded result; the campaign goes on
         row["status"] = "failed"
         row["reason"] = f"{type(exc).__name__}: {exc}"
-    finally:
-        if not task["keep_time_series"]:
-            shutil.rmtree(run_dir, ignore_errors=True)
     row["wall_s"] = time.perf_counter() - started
     row["cpu_s"] = time.process_time() - cpu_started
     row["worker"] = worker_id()
