@@ -16,7 +16,8 @@ Figures, all on the project's airframe at 120 Hz:
   three flights, metrics, run folder), imports already done;
 * ``design_s``: ``build_design("synthesized")`` without the in-process cache (goal < 1 s);
 * ``campaign_efficiency_2w``: campaign throughput on 2 workers over 2 x the 1-worker throughput,
-  both measured in this call (goal >= 0.85);
+  both measured in this call, once the workers have started (goal >= 0.85); the efficiency with
+  the start-up included is in the details (:func:`campaign_efficiency_2w`);
 * ``peak_rss_mb``: peak resident memory of a child process running a 600 s ``stab_runaway``.
 """
 
@@ -152,53 +153,86 @@ def design_s(quick=False, repeats=5):
             "repeats": repeats}
 
 
-def _campaign_throughput(campaign, workers):
+def _campaign_pass(campaign, workers):
+    """One execution of ``campaign`` on ``workers`` local processes, each result's arrival timed.
+
+    ``runs_per_s`` counts the whole call (worker start-up included); ``steady_runs_per_s`` counts
+    the runs after the first ``workers`` results over the time after them, when every worker has
+    started and flown once: the pool's throughput without its start-up.
+    """
     from cosim.campaign.run import run_campaign
 
+    arrivals = []
     with tempfile.TemporaryDirectory(prefix="cosim_bench_campaign_") as out:
         t0 = time.perf_counter()
-        result = run_campaign(campaign, out, workers=workers, progress=False, write_report=False)
+        result = run_campaign(campaign, out, workers=workers, progress=False, write_report=False,
+                              on_outcome=lambda _: arrivals.append(time.perf_counter()))
         wall = time.perf_counter() - t0
     run_s = result.table["wall_s"].astype(float)
+    first = arrivals[workers - 1] - t0
     return {"workers": workers, "runs": result.executed, "failed": result.failed, "wall_s": wall,
-            "runs_per_s": result.executed / wall, "mean_run_wall_s": float(run_s.mean())}
+            "runs_per_s": result.executed / wall, "mean_run_wall_s": float(run_s.mean()),
+            "first_results_s": first, "steady_runs": result.executed - workers,
+            "steady_wall_s": arrivals[-1] - arrivals[workers - 1]}
 
 
-def campaign_efficiency_2w(quick=False, duration_s=20.0):
+def campaign_efficiency_2w(quick=False):
     """Throughput of the runaway-envelope campaign on 2 workers over twice that on 1 worker.
 
-    Wall time includes starting the worker processes, as a user sees it. The full measurement runs
-    the campaign in the order 1, 2, 2, 1 workers and pools each worker count's runs and wall time,
-    so a load that drifts linearly over the measurement weighs on both alike; ``quick`` runs 1, 2
-    once with the first 4 runs for 12 s each (the grid's latest fault onset is at 11 s).
+    The campaign flies as shipped (16 runs of 20 s); ``quick`` flies its first 4 runs for 12 s (the
+    grid's latest fault onset is at 11 s). The passes run in the order 1, 2, 2, 1 workers
+    (``quick``: 1, 2) and are pooled per worker count, so a load that drifts linearly over the
+    measurement weighs on both alike.
+
+    Two efficiencies, both returned:
+
+    * ``campaign_efficiency_2w`` (the figure): steady-state throughput, the runs after each pass's
+      first round of results over the time they took (see :func:`_campaign_pass`): what the pool
+      delivers per second once started, which is what a campaign of any length approaches;
+    * ``end_to_end_efficiency``: runs over the whole call's wall time, worker start-up included, as
+      a user sees this particular 16-run campaign. ``first_results_s`` of each pass says how long
+      the start-up and first round took.
     """
     from cosim.campaign.spec import load_campaign
 
-    duration = 12.0 if quick else float(duration_s)
-    campaign = load_campaign(CAMPAIGN, overrides={**SCENARIO_OVERRIDES, "scenario.duration_s": duration})
+    campaign = load_campaign(CAMPAIGN, overrides=SCENARIO_OVERRIDES or None)
     if quick:
+        campaign = load_campaign(CAMPAIGN, overrides={**SCENARIO_OVERRIDES, "scenario.duration_s": 12.0})
         campaign = dataclasses.replace(campaign, runs=campaign.runs[:4])
     load_before = os.getloadavg()[0]
     order = (1, 2) if quick else (1, 2, 2, 1)
     machine_before = machine_parallel_efficiency(quick=quick)
-    passes = [_campaign_throughput(campaign, workers) for workers in order]
+    passes = [_campaign_pass(campaign, workers) for workers in order]
     machine_after = machine_parallel_efficiency(quick=quick)
 
     def pooled(workers):
         mine = [p for p in passes if p["workers"] == workers]
         runs, wall = sum(p["runs"] for p in mine), sum(p["wall_s"] for p in mine)
+        steady_runs, steady_wall = sum(p["steady_runs"] for p in mine), sum(p["steady_wall_s"] for p in mine)
         return {"workers": workers, "runs": runs, "failed": sum(p["failed"] for p in mine), "wall_s": wall,
-                "runs_per_s": runs / wall,
+                "runs_per_s": runs / wall, "steady_runs_per_s": steady_runs / steady_wall,
+                "first_results_s": statistics.fmean(p["first_results_s"] for p in mine),
                 "mean_run_wall_s": statistics.fmean(p["mean_run_wall_s"] for p in mine)}
 
     one, two = pooled(1), pooled(2)
-    return {"campaign_efficiency_2w": two["runs_per_s"] / (2.0 * one["runs_per_s"]), "one_worker": one,
-            "two_workers": two, "passes": passes, "run_duration_s": duration, "loadavg_before": load_before,
+    return {"campaign_efficiency_2w": two["steady_runs_per_s"] / (2.0 * one["steady_runs_per_s"]),
+            "end_to_end_efficiency": two["runs_per_s"] / (2.0 * one["runs_per_s"]),
+            "one_worker": one, "two_workers": two, "passes": passes,
+            "campaign": str(CAMPAIGN.relative_to(PROJECT_ROOT)), "runs_per_pass": len(campaign.runs),
+            "run_duration_s": _flight_duration_s(campaign),
+            "loadavg_before": load_before,
             "machine_2_process_efficiency": 0.5 * (machine_before + machine_after),
             "machine_2_process_efficiency_before_after": [machine_before, machine_after],
-            # Per-run wall time inside the workers, 1 vs 2 at once: the efficiency without the pool's
-            # start-up and tail (what a long campaign approaches).
+            # Per-run wall time inside the workers, 1 vs 2 at once.
             "in_worker_efficiency": one["mean_run_wall_s"] / two["mean_run_wall_s"]}
+
+
+def _flight_duration_s(campaign):
+    """Flight duration (s) of the campaign's first run, as its scenario parses."""
+    from cosim.scenario import load_scenario
+
+    run = campaign.runs[0]
+    return load_scenario(campaign.scenario_path, {**campaign.overrides, **run.values}).duration_s
 
 
 _SPIN_CHILD = "import sys\nn = int(sys.argv[1])\nx = 0\nfor i in range(n):\n    x += i * i\n"

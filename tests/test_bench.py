@@ -57,3 +57,10 @@ def test_quick_bench_flew_what_it_claims(quick_record):
     one, two = details["campaign_efficiency_2w"]["one_worker"], details["campaign_efficiency_2w"]["two_workers"]
     assert one["runs"] == two["runs"] == 4 and one["failed"] == two["failed"] == 0
     assert one["workers"] == 1 and two["workers"] == 2
+    # Both efficiencies are ratios of this call's own passes: steady state (the figure) and end to end.
+    campaign = details["campaign_efficiency_2w"]
+    assert figures["campaign_efficiency_2w"] == pytest.approx(
+        two["steady_runs_per_s"] / (2 * one["steady_runs_per_s"]), rel=1e-12)
+    assert campaign["end_to_end_efficiency"] == pytest.approx(two["runs_per_s"] / (2 * one["runs_per_s"]), rel=1e-12)
+    for p in campaign["passes"]:
+        assert 0 < p["first_results_s"] < p["wall_s"] and p["steady_runs"] == p["runs"] - p["workers"]

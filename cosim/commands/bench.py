@@ -40,7 +40,10 @@ def main(args):
     print(f"context: the timed airframe flight ended {loop['status']} at {loop['stop_time_s']:.1f} s; "
           f"CPU time per frame {d['stepping']['cpu_us_per_step']['bare']:.1f} us bare, "
           f"{d['stepping']['cpu_us_per_step']['cosim']:.1f} us in the loop; the machine gave two processes "
-          f"{d['campaign_efficiency_2w']['machine_2_process_efficiency']:.2f} of two cores during the campaign; "
+          f"{d['campaign_efficiency_2w']['machine_2_process_efficiency']:.2f} of two cores during the campaign, "
+          f"whose efficiency with worker start-up included was {d['campaign_efficiency_2w']['end_to_end_efficiency']:.3f} "
+          f"(first results after {d['campaign_efficiency_2w']['one_worker']['first_results_s']:.2f} s on 1 worker, "
+          f"{d['campaign_efficiency_2w']['two_workers']['first_results_s']:.2f} s on 2); "
           f"the {rss['duration_s']:.0f} s run ended {rss['status']}" + (f" ({rss['reason']})" if rss.get("reason") else ""))
     for name, goal in result["goals"].items():
         value = result["figures"][name]
