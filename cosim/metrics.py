@@ -22,6 +22,9 @@ Definitions that need a choice (each constant below states it):
   table's sampling rate only.
 - Sustained oscillation (a limit cycle slower than chatter): the mean reversal rate over the whole run
   above ``OSCILLATION_MEAN_LIMIT_PER_S``, i.e. an oscillation of 0.5 Hz or more kept up for the run.
+- Rate-bound loop (a warning, not a threshold): a surface at its rate limit for more than
+  ``RATE_BOUND_WARNING_FRACTION`` of the flight. The design model has no actuator dynamics, so such
+  a flight tests the actuator rather than the design.
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ CHATTER_WINDOW_S = 1.0
 CHATTER_PEAK_LIMIT_PER_S = 10.0       # 10 reversals in 1 s = a 5 Hz oscillation, far above the airframe's
                                       # short-period mode (~0.2 Hz in A_p) and any commanded manoeuvre
 OSCILLATION_MEAN_LIMIT_PER_S = 1.0    # a smooth FPA-step manoeuvre scores ~0.1-0.6 reversals/s over a run
+RATE_BOUND_WARNING_FRACTION = 0.1    # the shipped cases that fly as designed stay below 0.002; a
+                                      # 1 deg/s stabilizer under the paper's allocation sits at 0.95+
 END_WINDOW_S = 5.0                    # window for the end-of-run FPA sag
 
 _RUN_METRICS = (
@@ -268,6 +273,21 @@ def chatter_verdict(values, limits=None):
     return verdict
 
 
+def rate_bound_warnings(values, surface_limits=None):
+    """One sentence per surface at its rate limit for more than ``RATE_BOUND_WARNING_FRACTION`` of the
+    flight (``values``: the surface metrics; ``surface_limits`` as for :func:`compute_metrics`)."""
+    out = []
+    for s in SURFACES:
+        fraction = values.get(f"{s}_rate_saturation_fraction")
+        limit = _limit(surface_limits, s, "rate_limit_rad_s")
+        if fraction is None or limit is None or fraction <= RATE_BOUND_WARNING_FRACTION:
+            continue
+        out.append(f"{s} at its rate limit ({limit * DEG_PER_RAD:.3g} deg/s) for {100 * fraction:.0f} % of the "
+                   f"flight: the commands ask more than this actuator gives, and the design model has no "
+                   f"actuator dynamics (see scenarios/README.md, choosing the flight configuration)")
+    return out
+
+
 def compute_metrics(table, scenario, status=None, surface_limits=None):
     """All metrics of a run, thresholds judged, JSON-ready.
 
@@ -287,7 +307,7 @@ def compute_metrics(table, scenario, status=None, surface_limits=None):
     -------
     dict
         ``status``, ``reason``, ``status_time_s``, every name in ``METRIC_NAMES``, ``chatter``
-        (verdict per surface), ``thresholds`` ({limit, value, pass} each), ``passed`` (status ok and
+        (verdict per surface), ``warnings`` (sentences, see :func:`rate_bound_warnings`), ``thresholds`` ({limit, value, pass} each), ``passed`` (status ok and
         every threshold met), ``expect`` and ``as_expected`` (``passed`` matches the scenario's expectation).
     """
     status = dict(status or {"status": "ok"})
@@ -303,6 +323,7 @@ def compute_metrics(table, scenario, status=None, surface_limits=None):
            "duration_flown_s": None if t is None else float(np.nanmax(t))}
     out.update(values)
     out["chatter"] = chatter_verdict(values, surface_limits)
+    out["warnings"] = rate_bound_warnings(values, surface_limits)
     out["thresholds"] = thresholds
     out["passed"] = bool(passed)
     out["expect"] = expect

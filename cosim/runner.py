@@ -358,6 +358,7 @@ def summary_lines(result):
         return f"{name} = {v:.3f} {unit}" if isinstance(v, (int, float)) and math.isfinite(v) else f"{name} = n/a"
 
     lines = [f"status: {result.status}" + (f" ({result.reason})" if result.reason else "")]
+    lines += [f"  warning: {text}" for text in m.get("warnings", [])]
     for name, unit in (("fpa_max_error_deg", "deg"), ("fpa_rms_error_deg", "deg"),
                        ("fpa_max_dev_from_nominal_deg", "deg"), ("vtas_max_dev_mps", "m/s"),
                        ("max_abs_sigma", ""), ("lin_vs_nonlin_fpa_rms_deg", "deg")):

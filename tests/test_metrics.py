@@ -88,6 +88,17 @@ def test_saturation_fractions_by_hand():
     assert m["stabilizer_max_rate_deg_s"] == pytest.approx(10.0)
     assert m["elevator_rate_saturation_fraction"] == 0.0
     assert m["elevator_position_saturation_fraction"] == 0.0
+    assert m["warnings"] == []     # 5 % of the flight at the rate limit is a manoeuvre, not a rate-bound loop
+
+
+def test_a_surface_at_its_rate_limit_most_of_the_flight_is_warned_about():
+    t = np.arange(1201) / RATE_HZ                        # 10 s of a 1.2 Hz triangle at the 10 deg/s limit
+    stab = -2 * RAD_PER_DEG + 10 * RAD_PER_DEG * (np.abs((t * 1.2) % 2 - 1) - 0.5) / 1.2 * 2
+    table = pd.DataFrame({"time_s": t, "plant.stabilizer_rad": stab, "plant.elevator_rad": np.zeros_like(t)})
+    m = compute_metrics(table, None, None, surface_limits=LIMITS)
+    assert m["stabilizer_rate_saturation_fraction"] > 0.9
+    assert len(m["warnings"]) == 1
+    assert m["warnings"][0].startswith("stabilizer at its rate limit (10 deg/s) for ")
 
 
 def test_without_limits_or_columns_the_metric_is_none_and_its_threshold_fails(tmp_path):

@@ -123,6 +123,19 @@ def test_long_climb_sags_below_the_linear_prediction():
     assert sag_air > sag_lin + 0.05
 
 
+def test_a_stabilizer_too_slow_for_the_allocation_is_named_in_the_summary(tmp_path):
+    # The airframe's own 1 deg/s stabilizer under the paper's fixed allocation (which gives the
+    # stabilizer ~0.91 of the effort): the fault-free flight rides the rate limit from the start.
+    text = (SCEN / "nominal.toml").read_text().replace("rate_limit_deg_s = 15.0", "rate_limit_deg_s = 1.0")
+    path = tmp_path / "slow_stab.toml"
+    path.write_text(text)
+    run = _cli(path, "--out", tmp_path / "out")
+    assert "warning: stabilizer at its rate limit (1 deg/s)" in run.stdout, run.stdout + run.stderr
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert len(metrics["warnings"]) == 1 and metrics["stabilizer_rate_saturation_fraction"] > 0.5
+    assert "warning:" in (tmp_path / "out" / "report.html").read_text()
+
+
 def test_run_folder_contents(runaway):
     _, result, table = runaway
     run_dir = result.run_dir

@@ -123,6 +123,7 @@ def _verdict(metrics, scenario):
     for twin, st in twins.items():
         if isinstance(st, dict) and st.get("status") != "ok":
             lines.append(f"<span class='fail'>{_e(twin)} flight: {_e(st.get('status'))}</span> {_e(st.get('reason', ''))}")
+    lines += [f"<span class='fail'>warning:</span> {_e(text)}" for text in metrics.get("warnings", [])]
     ok = bool(as_expected)
     return f"<div class='box {'ok' if ok else 'bad'}'>" + "<br>".join(lines) + "</div>"
 
