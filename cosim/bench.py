@@ -168,19 +168,20 @@ def _campaign_pass(campaign, workers):
         result = run_campaign(campaign, out, workers=workers, progress=False, write_report=False,
                               on_outcome=lambda _: arrivals.append(time.perf_counter()))
         wall = time.perf_counter() - t0
-    run_s = result.table["wall_s"].astype(float)
+    run_s, run_cpu_s = result.table["wall_s"].astype(float), result.table["cpu_s"].astype(float)
     first = arrivals[workers - 1] - t0
     return {"workers": workers, "runs": result.executed, "failed": result.failed, "wall_s": wall,
             "runs_per_s": result.executed / wall, "mean_run_wall_s": float(run_s.mean()),
+            "mean_run_cpu_s": float(run_cpu_s.mean()),
             "first_results_s": first, "steady_runs": result.executed - workers,
             "steady_wall_s": arrivals[-1] - arrivals[workers - 1]}
 
 
-def campaign_efficiency_2w(quick=False):
+def campaign_efficiency_2w(quick=False, duration_s=None):
     """Throughput of the runaway-envelope campaign on 2 workers over twice that on 1 worker.
 
-    The campaign flies as shipped (16 runs of 20 s); ``quick`` flies its first 4 runs for 12 s (the
-    grid's latest fault onset is at 11 s). The passes run in the order 1, 2, 2, 1 workers
+    The campaign flies as shipped (16 runs of 20 s) unless ``duration_s`` sets every flight's
+    duration; ``quick`` flies its first 4 runs for 12 s (the grid's latest fault onset is at 11 s). The passes run in the order 1, 2, 2, 1 workers
     (``quick``: 1, 2) and are pooled per worker count, so a load that drifts linearly over the
     measurement weighs on both alike.
 
@@ -195,7 +196,10 @@ def campaign_efficiency_2w(quick=False):
     """
     from cosim.campaign.spec import load_campaign
 
-    campaign = load_campaign(CAMPAIGN, overrides=SCENARIO_OVERRIDES or None)
+    overrides = dict(SCENARIO_OVERRIDES)
+    if duration_s is not None:
+        overrides["scenario.duration_s"] = float(duration_s)
+    campaign = load_campaign(CAMPAIGN, overrides=overrides or None)
     if quick:
         campaign = load_campaign(CAMPAIGN, overrides={**SCENARIO_OVERRIDES, "scenario.duration_s": 12.0})
         campaign = dataclasses.replace(campaign, runs=campaign.runs[:4])
@@ -212,7 +216,8 @@ def campaign_efficiency_2w(quick=False):
         return {"workers": workers, "runs": runs, "failed": sum(p["failed"] for p in mine), "wall_s": wall,
                 "runs_per_s": runs / wall, "steady_runs_per_s": steady_runs / steady_wall,
                 "first_results_s": statistics.fmean(p["first_results_s"] for p in mine),
-                "mean_run_wall_s": statistics.fmean(p["mean_run_wall_s"] for p in mine)}
+                "mean_run_wall_s": statistics.fmean(p["mean_run_wall_s"] for p in mine),
+                "mean_run_cpu_s": statistics.fmean(p["mean_run_cpu_s"] for p in mine)}
 
     one, two = pooled(1), pooled(2)
     return {"campaign_efficiency_2w": two["steady_runs_per_s"] / (2.0 * one["steady_runs_per_s"]),
