@@ -169,11 +169,31 @@ def _twin_columns(table, flight, prefix):
         table[f"{prefix}.{name}"] = values
 
 
-def fly_scenario(scenario, progress=None, design=None):
+#: Scenario fields the fault-free twin does not depend on: what the scenario is called and how it is
+#: judged, and its faults (the twin has none). Every other field, and the design, keys the twin.
+_NOT_TWIN_INPUTS = ("source", "overrides", "name", "verifies", "expect", "expect_reason", "thresholds", "faults")
+#: Fault-free twins flown in this process, newest last: twin key -> (trim, Flight). See fly_scenario.
+_TWINS = {}
+_TWINS_KEPT = 2
+
+
+def twin_key(scenario, design_json):
+    """Hash of everything the fault-free twin flight depends on (see ``_NOT_TWIN_INPUTS``)."""
+    inputs = {k: v for k, v in scenario.as_dict().items() if k not in _NOT_TWIN_INPUTS}
+    return hash_object({"scenario": inputs, "design": hash_object(design_json)})
+
+
+def fly_scenario(scenario, progress=None, design=None, reuse_twin=False):
     """Design, trim and fly the three flights; nothing is written.
 
     ``design``: the triple of :func:`load_design` for this scenario when the caller has it already
     (a campaign builds it once for all its runs); by default it is loaded here.
+
+    ``reuse_twin``: take the fault-free twin from an earlier call in this process with the same
+    :func:`twin_key` instead of flying it again (JSBSim is deterministic, so it is the same flight;
+    ``flown["twin_reused"]`` says which happened). For campaign workers, whose runs differ in their
+    faults: it saves about a third of each run. Off by default, because the key knows the scenario
+    and the design, not module state a test may have patched.
 
     Returns
     -------
@@ -219,14 +239,23 @@ def fly_scenario(scenario, progress=None, design=None):
             controller = _controller(design, trim, scenario)
             main = fly(plant, controller, reference, trim, controller_rate_hz=ctrl_rate, faults=faults,
                        lockstep=lockstep, noise=noise, monitor=monitor, progress=bar.flight("airframe"))
-        with _jsbsim_plant(scenario) as plant:
-            trim_twin = _trim(plant, scenario)
-            # The controller is immutable (its state is passed in and out): reuse it when the twin
-            # trimmed to the same point, as JSBSim's trim is deterministic.
-            twin_controller = controller if trim_twin == trim else _controller(design, trim_twin, scenario)
-            nominal = fly(plant, twin_controller, reference, trim_twin,
-                          controller_rate_hz=ctrl_rate, noise=noise, monitor=monitor,
-                          progress=bar.flight("fault-free twin"))
+        key = twin_key(scenario, design_json) if reuse_twin else None
+        twin_reused = key in _TWINS
+        if twin_reused:
+            trim_twin, nominal = _TWINS[key]
+        else:
+            with _jsbsim_plant(scenario) as plant:
+                trim_twin = _trim(plant, scenario)
+                # The controller is immutable (its state is passed in and out): reuse it when the
+                # twin trimmed to the same point, as JSBSim's trim is deterministic.
+                twin_controller = controller if trim_twin == trim else _controller(design, trim_twin, scenario)
+                nominal = fly(plant, twin_controller, reference, trim_twin,
+                              controller_rate_hz=ctrl_rate, noise=noise, monitor=monitor,
+                              progress=bar.flight("fault-free twin"))
+            if key is not None:
+                _TWINS[key] = (trim_twin, nominal)
+                while len(_TWINS) > _TWINS_KEPT:
+                    _TWINS.pop(next(iter(_TWINS)))
         with lin:
             linear_cl = fly(lin, controller, reference, trim,
                             controller_rate_hz=ctrl_rate, faults=lin_faults, noise=noise,
@@ -242,6 +271,7 @@ def fly_scenario(scenario, progress=None, design=None):
     twins = {name: {"status": f.status, "reason": f.reason, "time_s": f.stop_time_s}
              for name, f in (("nominal", nominal), ("linear_cl", linear_cl))}
     return {"table": table, "status": status, "twins": twins, "trim": trim, "trim_twin": trim_twin,
+            "twin_reused": twin_reused,
             "design": design_json, "design_source": design_source, "airframe_info": airframe_info,
             "surface_limits": surface_limits, "monitor": monitor, "linear_info": linear_info,
             "controller": {"mode": controller_mode(scenario), "rho": controller.rho,
@@ -288,13 +318,15 @@ def build_manifest(scenario, flown):
         "surface_limits": {s: _limits_dict(v) for s, v in flown["surface_limits"].items()},
         "monitor": asdict(flown["monitor"]),
         "flights": {"airframe": flown["status"], **flown["twins"]},
+        # True when the fault-free twin was an earlier identical flight of the same process
+        "nominal_twin_reused": bool(flown.get("twin_reused", False)),
         "timing": {"plant_rate_hz": scenario.timing.plant_rate_hz,
                    "controller_rate_hz": scenario.timing.controller_rate_hz,
                    "record_rate_hz": scenario.timing.controller_rate_hz},
     }
 
 
-def measure_scenario(scenario, progress=None, design=None):
+def measure_scenario(scenario, progress=None, design=None, reuse_twin=False):
     """Fly ``scenario`` (:func:`fly_scenario`) and compute its metrics; nothing is written.
 
     Returns
@@ -304,13 +336,13 @@ def measure_scenario(scenario, progress=None, design=None):
     """
     from cosim.metrics import compute_metrics
 
-    flown = fly_scenario(scenario, progress=progress, design=design)
+    flown = fly_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
     metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"])
     metrics["twins"] = flown["twins"]
     return flown, metrics
 
 
-def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None):
+def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None, reuse_twin=False):
     """Fly ``scenario`` and write its run folder.
 
     Parameters
@@ -325,6 +357,8 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
         Also write ``report.html``.
     design : tuple, optional
         The triple of :func:`load_design`, when the caller has built it already.
+    reuse_twin : bool
+        See :func:`fly_scenario`; the manifest records whether the twin was reused.
 
     Returns
     -------
@@ -333,7 +367,7 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
         a trim failure or an interruption raises and leaves no folder.
     """
     run_dir = Path(out_dir) if out_dir is not None else default_run_dir(scenario)
-    flown, metrics = measure_scenario(scenario, progress=progress, design=design)
+    flown, metrics = measure_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
     table = flown["table"]
     manifest = build_manifest(scenario, flown)
     with atomic_folder(run_dir) as tmp:

@@ -136,6 +136,21 @@ def test_a_stabilizer_too_slow_for_the_allocation_is_named_in_the_summary(tmp_pa
     assert "warning:" in (tmp_path / "out" / "report.html").read_text()
 
 
+def test_a_reused_fault_free_twin_is_the_same_flight_flown_again():
+    base = PROJECT_ROOT / "campaigns" / "base" / "stabilizer_runaway.toml"
+    first = load_scenario(base, {"scenario.duration_s": 8.0, "faults[0].rate_deg_s": 1.0, "faults[0].start_s": 2.0})
+    other = load_scenario(base, {"scenario.duration_s": 8.0, "faults[0].rate_deg_s": 4.0, "faults[0].start_s": 3.0})
+    longer = load_scenario(base, {"scenario.duration_s": 9.0, "faults[0].rate_deg_s": 4.0, "faults[0].start_s": 3.0})
+    with contextlib.redirect_stdout(io.StringIO()):
+        fresh = fly_scenario(other, progress=False)
+        assert fly_scenario(first, progress=False, reuse_twin=True)["twin_reused"] is False
+        reused = fly_scenario(other, progress=False, reuse_twin=True)   # another fault, same twin
+        not_reused = fly_scenario(longer, progress=False, reuse_twin=True)
+    assert reused["twin_reused"] is True and not_reused["twin_reused"] is False
+    pd.testing.assert_frame_equal(reused["table"], fresh["table"], check_exact=True)
+    assert reused["trim_twin"] == fresh["trim_twin"]
+
+
 def test_run_folder_contents(runaway):
     _, result, table = runaway
     run_dir = result.run_dir

@@ -85,10 +85,11 @@ def execute_run(task):
             shutil.rmtree(run_dir)   # a leftover of an interrupted attempt
         design = task.get("design")
         if task["keep_time_series"]:   # the campaign has its own bar: none per run
-            result = run_scenario(scenario, run_dir, progress=False, write_report=False, design=design)
+            result = run_scenario(scenario, run_dir, progress=False, write_report=False, design=design,
+                                  reuse_twin=True)
             status, reason, metrics = result.status, result.reason, result.metrics
         else:                          # only the row is kept: no run folder to write and delete
-            flown, metrics = measure_scenario(scenario, progress=False, design=design)
+            flown, metrics = measure_scenario(scenario, progress=False, design=design, reuse_twin=True)
             status, reason = flown["status"]["status"], flown["status"]["reason"]
         row["status"] = str(status)
         row["reason"] = "" if reason is None else str(reason)
