@@ -308,6 +308,68 @@ class Controller:
         """The scratch result vector :meth:`step_into` fills (and returns) on every call."""
         return self._res
 
+    def stepper(self, result=None):
+        """:meth:`step_into` as one function with everything it reads bound once (the loop's path).
+
+        Parameters
+        ----------
+        result : ndarray, optional
+            C-contiguous float64 vector of ``len(self.result)`` entries that receives the result
+            ``[x_next, u, sigma, x_hat, v_l]`` of every step (the loop passes a view of its recording
+            row, so nothing is copied there); default :attr:`result`.
+
+        Returns
+        -------
+        callable
+            ``step(q_rad_s, vtas_mps, theta_rad, fpa_ref_rad) -> (elevator, stabilizer, epr)``:
+            measurements (absolute) and reference of this step as floats; advances the state held
+            in the controller (:meth:`load_state`) and returns the commands (absolute) as floats.
+            The arithmetic of :meth:`step`, operation for operation, so the results are equal to
+            the last bit; one flight at a time per controller.
+        """
+        res = self._res if result is None else result
+        if (not isinstance(res, np.ndarray) or res.dtype != np.float64 or res.shape != self._res.shape
+                or not res.flags.c_contiguous):
+            raise ValueError(f"result must be a C-contiguous float64 vector of {len(self._res)} entries")
+        n, l = self.n, self.l
+        nx = n + l + 1
+        w = self._w
+        w_state, res_state = w[:nx + 1], res[:nx + 1]
+        i_q, i_v, i_th, i_ref = nx + 1, nx + 2, nx + 3, nx + 4
+        i_u0, i_u1 = nx + 1, nx + 2
+        u_view = res[nx + 1:nx + 4]
+        evaluate = self._evaluate
+
+        if self.mode == "adaptive" or l != 1:
+            def step(q, vtas, theta, fpa_ref):
+                evaluate((q, vtas, theta), fpa_ref, res)
+                w_state[:] = res_state
+                return tuple(u_view.tolist())
+            return step
+
+        dot = self.M.dot
+        u_sigma = res[nx + 1:nx + 5]                 # [elevator, stabilizer, epr, sigma]
+        rho, delta = self.rho, self.delta
+        e, st = self._u_nl0
+
+        def step(q, vtas, theta, fpa_ref):
+            w[i_q] = q
+            w[i_v] = vtas
+            w[i_th] = theta
+            w[i_ref] = fpa_ref
+            dot(w, res)
+            u0, u1, u2, s = u_sigma.tolist()
+            if rho != 0.0:
+                k = -rho * s / (abs(s) + delta)
+                u0 = u0 + e * k
+                u1 = u1 + st * k
+                res[i_u0] = u0
+                res[i_u1] = u1
+            w_state[:] = res_state
+            return u0, u1, u2
+
+        return step
+
     @property
     def u_slice(self):
         """Commands (absolute, COMMAND_NAMES order) in the result vector."""
@@ -333,11 +395,14 @@ class Controller:
         """The modulation gain used by the last step (``rho`` unless adaptive)."""
         return self._rho[0]
 
-    def _evaluate(self, y_meas, fpa_ref_rad):
-        """M w and the nonlinear terms into the scratch result, from the state already in w."""
+    def _evaluate(self, y_meas, fpa_ref_rad, res=None):
+        """M w and the nonlinear terms into ``res`` (default the scratch result), from the state
+        already in w."""
         n, l = self.n, self.l
         nx = n + l + 1
-        w, res = self._w, self._res
+        w = self._w
+        if res is None:
+            res = self._res
         self._views[2][:] = y_meas
         w[nx + 4] = fpa_ref_rad
         self.M.dot(w, res)                # into the scratch result (positional out: the fast path)

@@ -41,7 +41,7 @@ class _Fault:
     """Run-time state of one fault (the spec is immutable; this is the block's state)."""
 
     __slots__ = ("spec", "phase", "index", "overrides", "target_rad", "start_rad", "onset_s",
-                 "rate_rad_s", "stuck")
+                 "rate_rad_s", "stuck", "held_rad")
 
     def __init__(self, spec):
         self.spec = spec
@@ -53,6 +53,7 @@ class _Fault:
         self.onset_s = 0.0
         self.rate_rad_s = 0.0 if spec.rate_deg_s is None else spec.rate_deg_s * RAD_PER_DEG
         self.stuck = False
+        self.held_rad = None          # the command once it no longer changes (see _command)
 
 
 class FaultHooks:
@@ -77,6 +78,13 @@ class FaultHooks:
         self._faults = tuple(_Fault(spec) for spec in faults)
         self._u = np.zeros(3)
         self._validated = False
+        # What apply() needs between phase changes, kept up to date by _plan(): before
+        # _quiet_until_s no fault can start or end, so a step only has to recompute the commands of
+        # the faults in _overriding (usually none) and report _active.
+        self._quiet_until_s = -np.inf
+        self._overriding = ()
+        self._active = False
+        self._plan()
 
     def __len__(self):
         return len(self._faults)
@@ -118,7 +126,7 @@ class FaultHooks:
             f.target_rad = _target_rad(spec, limits)
         self._validated = True
 
-    def apply(self, t_s, u_cmd, positions, plant):
+    def apply(self, t_s, u_cmd, positions, plant, out=None):
         """One controller step of the fault hooks.
 
         Parameters
@@ -131,16 +139,31 @@ class FaultHooks:
             The surfaces' absolute positions now, [elevator_rad, stabilizer_rad].
         plant : Plant
             Receives ``set_stuck`` / ``set_effectiveness`` / ``set_damage`` at onset and release.
+        out : ndarray (3,), optional
+            Where to write the commands to send, on every step (overridden or not).
 
         Returns
         -------
         (u_out, active) : ndarray (3,), bool
-            The commands to send (``u_cmd`` itself when no fault overrides it, else an internal
-            buffer reused every step: copy it to keep it) and whether any fault is active.
+            The commands to send and whether any fault is active. ``u_out`` is ``out`` when given;
+            otherwise ``u_cmd`` itself when no fault overrides it, else an internal buffer reused
+            every step (copy it to keep it).
         """
-        if not self._faults:
-            return u_cmd, False
-        out = u_cmd
+        if t_s < self._quiet_until_s:           # no onset or release now (see _plan)
+            if not self._overriding:
+                if out is None:
+                    return u_cmd, self._active
+                out[:] = u_cmd
+                return out, self._active
+            if out is None:
+                out = self._u
+            out[:] = u_cmd
+            for f in self._overriding:
+                held = f.held_rad
+                out[f.index] = self._command(f, t_s, positions, plant) if held is None else held
+            return out, True
+        buffer = self._u if out is None else out
+        sent = u_cmd
         active = False
         for f in self._faults:
             if f.phase == _RELEASED:
@@ -154,11 +177,32 @@ class FaultHooks:
                 continue
             active = True
             if f.overrides:
-                if out is u_cmd:
-                    out = self._u
-                    out[:] = u_cmd
-                out[f.index] = self._command(f, t_s, positions, plant)
-        return out, active
+                if sent is u_cmd:
+                    sent = buffer
+                    sent[:] = u_cmd
+                sent[f.index] = self._command(f, t_s, positions, plant)
+        if out is not None and sent is u_cmd:
+            out[:] = u_cmd
+            sent = out
+        self._plan()
+        return sent, active
+
+    def _plan(self):
+        """The time of the next onset or release, the faults overriding commands until then, and
+        whether any fault is active (the steps before that time take apply()'s short path)."""
+        quiet = np.inf
+        overriding = []
+        for f in self._faults:
+            if f.phase == _PENDING:
+                quiet = min(quiet, f.spec.start_s - _TIME_EPS_S)
+            elif f.phase == _ACTIVE:
+                if f.spec.end_s is not None:
+                    quiet = min(quiet, f.spec.end_s - _TIME_EPS_S)
+                if f.overrides:
+                    overriding.append(f)
+        self._quiet_until_s = float(quiet)
+        self._overriding = tuple(overriding)
+        self._active = any(f.phase == _ACTIVE for f in self._faults)
 
     # -- onset, command, release ---------------------------------------------------------------
 
@@ -183,21 +227,31 @@ class FaultHooks:
             plant.set_damage(spec.damage_fraction)
 
     def _command(self, f, t_s, positions, plant):
+        # Once a command stops changing it is kept in f.held_rad (steps come in time order): a
+        # runaway that has reached its target stays there, a hardover is the stop from onset, a
+        # jam commands its position once stuck.
         kind = f.spec.kind
         if kind == "runaway":
             travel = f.rate_rad_s * (t_s - f.onset_s)
             if f.target_rad >= f.start_rad:
-                return min(f.start_rad + travel, f.target_rad)
-            return max(f.start_rad - travel, f.target_rad)
+                cmd = min(f.start_rad + travel, f.target_rad)
+            else:
+                cmd = max(f.start_rad - travel, f.target_rad)
+            if cmd == f.target_rad:
+                f.held_rad = cmd
+            return cmd
         if kind == "jam" and not f.stuck and abs(positions[f.index] - f.target_rad) <= JAM_REACHED_TOL_RAD:
             plant.set_stuck(f.spec.surface, True)
             f.stuck = True
+        if kind == "hardover" or f.stuck:
+            f.held_rad = f.target_rad
         return f.target_rad              # hardover: the stop; jam: the jam position
 
     def _release(self, f, plant):
         spec = f.spec
         f.phase = _RELEASED
         f.overrides = False
+        f.held_rad = None
         if f.stuck:
             plant.set_stuck(spec.surface, False)
             f.stuck = False

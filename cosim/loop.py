@@ -41,6 +41,7 @@ _SURF = slice(_OUT["elevator_rad"], _OUT["stabilizer_rad"] + 1)
 _I_Q, _I_VTAS, _I_THETA = _OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]
 _I_ALPHA, _I_ALT = _OUT["alpha_rad"], _OUT["altitude_m"]
 LINEAR_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m")
+_LIN = [_OUT[name] for name in LINEAR_NAMES]
 CMD_NAMES = ("elevator_rad", "stabilizer_rad", "epr")
 MEAS_NAMES = ("q_rad_s", "vtas_mps", "theta_rad")      # what the controller reads (with any noise)
 OBS_NAMES = ("x_r", "q_rad_s", "vtas_mps", "alpha_rad", "theta_rad")
@@ -103,12 +104,13 @@ class _FaultTee:
     Loss of effectiveness and airframe damage change the aerodynamics, which the airframe's surface
     positions do not carry; replaying them on the lock-step model at the same frame keeps its gap to
     the airframe model error and nonlinearity alone. A stuck surface needs no copy: the lock-step
-    model is driven by the airframe's positions.
+    model is driven by the airframe's positions. ``frame`` is called for the plant frame a hook
+    acts at (asked only when a hook is called, so the loop need not hand it over every tick).
     """
 
-    def __init__(self, plant):
+    def __init__(self, plant, frame):
         self._plant = plant
-        self.frame = 0
+        self._frame = frame
         self.changes = []                 # (frame, hook name, args), in order
 
     def surface_limits(self, surface):
@@ -119,11 +121,11 @@ class _FaultTee:
 
     def set_effectiveness(self, surface, k):
         self._plant.set_effectiveness(surface, k)
-        self.changes.append((self.frame, "set_effectiveness", (surface, k)))
+        self.changes.append((self._frame(), "set_effectiveness", (surface, k)))
 
     def set_damage(self, fraction):
         self._plant.set_damage(fraction)
-        self.changes.append((self.frame, "set_damage", (fraction,)))
+        self.changes.append((self._frame(), "set_damage", (fraction,)))
 
 
 def _is_plant_failure(exc):
@@ -168,21 +170,33 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         raise ValueError(f"controller rate {controller_rate_hz} Hz must divide plant rate {plant.rate_hz} Hz")
     n_ticks = len(reference_rad)
     n, l = controller.n, controller.l
-    # Column groups laid out so a tick is a handful of slice writes: [u, sigma, x_hat] come as one
-    # contiguous view of the controller's result (ControllerStep.record).
+    # The recorder's columns, laid out so that a tick's producers write straight into one staging
+    # row: the controller's result vector [x_next, u, sigma, x_hat, v_l] is a view of it starting
+    # ``lead`` entries before the row proper (z and the sigma integral of x_next are not kept; its
+    # x_r becomes the next row's ctrl.x_r), and the plant outputs are read into it. A tick then
+    # records with one row copy. The table's column order is TABLE's, not this layout's.
+    lead = n + l
     rec = Recorder(n_ticks)
+    c_next = rec.group("next", ["x_r", "eps"], internal=True)
+    sig_names = ["sigma"] if l == 1 else [f"sigma{i}" for i in range(l)]
+    c_ctrl_u = rec.group("ctrl", ["elevator_rad", "stabilizer_rad", "epr"])
+    rec.group("ctrl", sig_names)
+    c_xhat = rec.group("obs_d", [f"x{i}" for i in range(n)], internal=True)
+    rec.group("v_l", [f"v{i}" for i in range(l)], internal=True)
     rec.group("", ["time_s"])                                   # filled after the flight
     rec.group("ref", ["fpa_rad"])                               # filled after the flight
     c_plant = rec.group("plant", OUTPUT_NAMES)
     c_meas = rec.group("meas", MEAS_NAMES)
     c_cmd = rec.group("cmd", CMD_NAMES)
-    sig_names = ["sigma"] if l == 1 else [f"sigma{i}" for i in range(l)]
-    c_block = rec.group("ctrl", ["elevator_rad", "stabilizer_rad", "epr"] + sig_names)
-    c_block = slice(c_block.start, rec.group("obs_d", [f"x{i}" for i in range(n)]).stop)
-    c_xr = rec.group("ctrl", ["x_r"]).start
+    c_xr = rec.group("ctrl", ["x_r"]).start                      # filled after the flight
     c_rho = rec.group("ctrl", ["rho"]).start
     c_fault = rec.group("fault", ["active"], boolean=True).start
     data = rec.allocate()
+    buf, row = rec.staging_row(lead)
+    table_columns = (["time_s", "ref.fpa_rad"] + [f"plant.{s}" for s in OUTPUT_NAMES]
+                     + [f"meas.{s}" for s in MEAS_NAMES] + [f"cmd.{s}" for s in CMD_NAMES]
+                     + [f"ctrl.{s}" for s in ["elevator_rad", "stabilizer_rad", "epr"] + sig_names]
+                     + ["ctrl.x_r", "ctrl.rho", "fault.active"])
     adaptive = controller.mode == "adaptive"
 
     rng = None
@@ -195,65 +209,78 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     frame_pos = None
     if lockstep is not None and ratio > 1:
         frame_pos = np.empty(((n_ticks - 1) * ratio + 1, 3))
-    tee = None if lockstep is None else _FaultTee(plant)
+    k = 0                                         # plant frame counter: t = k / plant.rate_hz
+    tee = None if lockstep is None else _FaultTee(plant, lambda: k)
     fault_target = plant if tee is None else tee
 
-    out = np.empty(len(OUTPUT_NAMES))
+    def view(group):
+        return buf[lead + group.start:lead + group.stop]
+
+    out = view(c_plant)                             # the plant's outputs are read into the row
     surf, pos = out[_SURF], out[_POS]               # views, made once
+    meas, cmd = view(c_meas), view(c_cmd)
+    res = buf[:len(controller.result)]              # the controller's result, in the row
+    u_ctrl = view(c_ctrl_u)
+    buf[lead + c_fault] = was_active = False      # (no faults: cmd.* copied from ctrl.* after the flight)
     status, reason = "ok", ""
     plant.outputs(out)
     y = out[_MEAS_IDX]
     if rng is not None:
         y = y + noise_std * rng.standard_normal(3)
     controller.load_state(controller.initial_state(y))
-    # The controller advances its state in place (step_into) and returns a scratch result vector;
-    # the loop reads its parts through slices made once. Everything below is per tick.
-    state = controller.state
-    step_into = controller.step_into
-    res = controller.result
-    u_cmd, res_rec = res[controller.u_slice], res[controller.record_slice]     # views
+    x_r0 = float(controller.state[n + l])
+    step_ctrl = controller.stepper(res)             # fills res, returns the commands as floats
+    last_rho = type(controller).last_rho.fget
     outputs, set_inputs, step, check = plant.outputs, plant.set_inputs, plant.step, monitor.check
+    apply = None if faults is None else faults.apply
+    # The stock monitor's limits, checked inline; its check() is called only to word a stop (a
+    # monitor of another type is asked every tick).
+    fast_monitor = type(monitor) is Monitor
+    a_lo, a_hi = monitor.alpha_min_rad, monitor.alpha_max_rad
+    h_lo = monitor.altitude_min_m
+    v_lo, v_hi = monitor.vtas_min_mps, monitor.vtas_max_mps
+    isfinite = math.isfinite
+    i_q, i_vtas, i_theta, i_alpha, i_alt = _I_Q, _I_VTAS, _I_THETA, _I_ALPHA, _I_ALT
+    i_rho, i_fault = lead + c_rho, lead + c_fault
     rate_hz = plant.rate_hz
     ref = np.asarray(reference_rad, dtype=float).tolist()     # Python floats: cheaper per tick
-    k = 0                                         # plant frame counter: t = k / plant.rate_hz
-    xr_index = n + l
+    last = n_ticks - 1
+    rows = 0                                      # rows recorded
     try:
         for j in range(n_ticks):
-            t_s = k / rate_hz
             if j:
                 outputs(out)
             vals = out.tolist()
             if rng is None:
-                y = (vals[_I_Q], vals[_I_VTAS], vals[_I_THETA])
-            elif j:                               # (tick 0's noisy y is drawn above, once)
-                y = out[_MEAS_IDX] + noise_std * rng.standard_normal(3)
-            x_r = state[xr_index]                 # the state this tick starts from
-            step_into(y, ref[j])                  # fills res (u_cmd, res_rec)
-            u = u_cmd
-            active = False
-            if faults is not None:
-                if tee is not None:
-                    tee.frame = k
-                u, active = faults.apply(t_s, u, surf, fault_target)
-            row = data[j]
-            row[c_plant] = out
-            if rng is not None:
-                row[c_meas] = y                   # (noise-free: copied from plant.* after the flight)
-            row[c_cmd] = u
-            row[c_block] = res_rec
-            row[c_xr] = x_r
+                u = step_ctrl(vals[i_q], vals[i_vtas], vals[i_theta], ref[j])
+            else:
+                if j:                             # (tick 0's noisy y is drawn above, once)
+                    y = out[_MEAS_IDX] + noise_std * rng.standard_normal(3)
+                meas[:] = y
+                y0, y1, y2 = y.tolist()
+                u = step_ctrl(y0, y1, y2, ref[j])
             if adaptive:
-                row[c_rho] = controller.last_rho
-            row[c_fault] = active
-            rec.n = j + 1
-            why = check(vals, u)
-            if why is not None:
-                status, reason = "diverged", f"{why} at t = {t_s:.3f} s"
-                break
-            if j == n_ticks - 1:
+                buf[i_rho] = last_rho(controller)
+            if apply is not None:
+                active = apply(k / rate_hz, u_ctrl, surf, fault_target, cmd)[1]    # fills cmd
+                u = cmd.tolist()
+                if active is not was_active:
+                    buf[i_fault] = was_active = active
+            data[j] = row
+            rows = j + 1
+            if not (fast_monitor and a_lo <= vals[i_alpha] <= a_hi and vals[i_alt] >= h_lo
+                    and v_lo <= vals[i_vtas] <= v_hi and isfinite(sum(vals) + sum(u))):
+                why = check(vals, list(u))
+                if why is not None:
+                    status, reason = "diverged", f"{why} at t = {k / rate_hz:.3f} s"
+                    break
+            if j == last:
                 break
             set_inputs(u)
-            if frame_pos is None:
+            if ratio == 1:
+                step()
+                k += 1
+            elif frame_pos is None:
                 for _ in range(ratio):
                     step()
                     k += 1
@@ -272,14 +299,22 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         status, reason = "failed", f"plant failure at t = {k / plant.rate_hz:.3f} s: {exc}"
     if progress is not None:
         progress(n_ticks)
-    rows = rec.n
-    data[:rows, 0] = np.arange(rows) * ratio / plant.rate_hz    # exactly k / rate, k = j * ratio
-    data[:rows, 1] = reference_rad[:rows]
+    rec.n = rows
+    c_time, c_ref = rec.columns.index("time_s"), rec.columns.index("ref.fpa_rad")
+    data[:rows, c_time] = np.arange(rows) * ratio / plant.rate_hz    # exactly k / rate, k = j * ratio
+    data[:rows, c_ref] = reference_rad[:rows]
+    if rows:
+        # x_r at the start of tick j is the state the tick before advanced it to.
+        data[0, c_xr] = x_r0
+        data[1:rows, c_xr] = data[:rows - 1, c_next.start]
     if not adaptive:
         data[:rows, c_rho] = controller.rho
     if rng is None:
-        data[:rows, c_meas] = data[:rows, c_plant][:, _MEAS_IDX]
-    extra = {}
+        for dst, src in zip(range(c_meas.start, c_meas.stop), c_plant.start + _MEAS_IDX):
+            data[:rows, dst] = data[:rows, src]
+    if faults is None:
+        data[:rows, c_cmd] = data[:rows, c_ctrl_u]
+    extra_names, extra = [], None
     if lockstep is not None:
         n_frames = (rows - 1) * ratio
         if frame_pos is None:
@@ -287,29 +322,30 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         else:
             positions = frame_pos[:n_frames]
         lin = lockstep.replay(positions, tee.changes)[::ratio]
-        for name in LINEAR_NAMES:
-            extra[f"linear.{name}"] = lin[:rows, _OUT[name]]
-    table = _flight_table(rec, controller, trim, extra)
+        extra_names = [f"linear.{name}" for name in LINEAR_NAMES]
+        extra = lin[:rows, _LIN]
+    table = _flight_table(rec, table_columns, c_xhat, controller, trim, extra_names, extra)
     stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
     return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
 
 
-def _flight_table(rec, controller, trim, extra):
+def _flight_table(rec, columns, c_xhat, controller, trim, extra_names=(), extra=None):
     """The recorded rows, ``extra`` columns, observer estimates in physical units (absolute) and the
     estimation error, as one DataFrame built once from one float array (plus the boolean columns).
 
-    Column order: the recorder's columns without the design-coordinate estimate ``obs_d.*``, then
-    ``extra``, then ``obs.<state>``, ``obs.err.<state>`` per state, then ``obs.error_norm``.
-    ``obs.error_norm`` is ||T_x x - x_hat|| in design coordinates (the norm the paper's observer
-    error analysis uses, Figure 1); ``obs.err.<state>`` are the physical components x - x_hat.
+    Column order: ``columns`` (recorded columns, by name), then ``extra_names`` (the columns of
+    ``extra``, an array with a row per recorded row), then ``obs.<state>``, ``obs.err.<state>`` per
+    state, then ``obs.error_norm``. ``c_xhat`` is the slice of the recorded design-coordinate
+    estimate. ``obs.error_norm`` is ||T_x x - x_hat|| in design coordinates (the norm the paper's
+    observer error analysis uses, Figure 1); ``obs.err.<state>`` are the physical components
+    x - x_hat.
     """
     import pandas as pd
 
     rows = rec.n
     data = rec.data[:rows]
     col = {name: i for i, name in enumerate(rec.columns)}
-    xhat_cols = [f"obs_d.x{i}" for i in range(controller.n)]
-    xhat_d = data[:, [col[c] for c in xhat_cols]]
+    xhat_d = np.ascontiguousarray(data[:, c_xhat])
     T_x = controller.T_x
     xhat_phys = np.linalg.solve(T_x, xhat_d.T).T
     x_true = np.column_stack([
@@ -321,26 +357,32 @@ def _flight_table(rec, controller, trim, extra):
     ])
     trim_abs = np.array([0.0, 0.0, trim.vtas_mps, trim.alpha_rad, trim.theta_rad])
     err_d = x_true @ T_x.T - xhat_d
-    dropped = set(xhat_cols)
-    kept = [c for c in rec.columns if c not in dropped]
-    bools = [c for c in kept if c in rec.bool_columns]
-    floats = [c for c in kept if c not in rec.bool_columns]
-    names = floats + list(extra)
+    bools = [c for c in columns if c in rec.bool_columns]
+    floats = [c for c in columns if c not in rec.bool_columns]
+    names = floats + list(extra_names)
     for name in OBS_NAMES:
         names += [f"obs.{name}", f"obs.err.{name}"]
     names.append("obs.error_norm")
     values = np.empty((rows, len(names)))
-    values[:, :len(floats)] = data[:, [col[c] for c in floats]]
+    # The recorded float columns, copied as runs of adjacent recorder columns (a few block copies).
+    src = [col[c] for c in floats]
+    start = 0
+    while start < len(src):
+        stop = start + 1
+        while stop < len(src) and src[stop] == src[stop - 1] + 1:
+            stop += 1
+        values[:, start:stop] = data[:, src[start]:src[stop - 1] + 1]
+        start = stop
     j = len(floats)
-    for v in extra.values():
-        values[:, j] = v
-        j += 1
-    for i in range(len(OBS_NAMES)):
-        values[:, j] = xhat_phys[:, i] + trim_abs[i]
-        values[:, j + 1] = x_true[:, i] - xhat_phys[:, i]
-        j += 2
+    if len(extra_names):
+        values[:, j:j + len(extra_names)] = extra
+        j += len(extra_names)
+    m = len(OBS_NAMES)
+    np.add(xhat_phys, trim_abs, out=values[:, j:j + 2 * m:2])             # obs.<state>
+    np.subtract(x_true, xhat_phys, out=values[:, j + 1:j + 2 * m:2])      # obs.err.<state>
+    j += 2 * m
     values[:, j] = np.sqrt(np.sum(err_d**2, axis=1))
     table = pd.DataFrame(values, columns=names, copy=False)
-    for name in bools:                        # at their place among the recorder's columns
-        table.insert(kept.index(name), name, data[:, col[name]] > 0.5)
+    for name in bools:                        # at their place among the recorded columns
+        table.insert(columns.index(name), name, data[:, col[name]] > 0.5)
     return table

@@ -1,9 +1,11 @@
 """Preallocated time-series recorder: one float array sized from duration and rate, one row per
 controller tick, converted to a pandas DataFrame with ``block.signal`` column names at the end.
 
-Blocks reserve named column groups once (:meth:`Recorder.group`, giving a slice), and the loop
-writes whole groups per row (``rec.data[i, sl] = vector``), so recording costs a few slice
-assignments per tick and never allocates.
+Blocks reserve named column groups once (:meth:`Recorder.group`, giving a slice). The loop keeps
+one staging row (:meth:`Recorder.staging_row`) whose groups the blocks fill in place through views
+made once, and copies it into the array as one row assignment per tick (``rec.data[i] = row``), so
+recording never allocates. Internal groups (``internal=True``) are working columns of the loop that
+:meth:`to_frame` leaves out.
 """
 
 import numpy as np
@@ -22,11 +24,15 @@ class Recorder:
         self.n_rows = int(n_rows)
         self.columns = []
         self._bool_columns = set()
+        self._internal_columns = set()
         self.data = None
         self.n = 0                      # rows written so far (the loop advances it)
 
-    def group(self, prefix, names, boolean=False):
-        """Reserve columns ``prefix.name`` for each name; returns their slice in :attr:`data`."""
+    def group(self, prefix, names, boolean=False, internal=False):
+        """Reserve columns ``prefix.name`` for each name; returns their slice in :attr:`data`.
+
+        ``boolean`` columns hold 0/1 floats; ``internal`` ones are left out of :meth:`to_frame`.
+        """
         if self.data is not None:
             raise RuntimeError("all column groups must be declared before allocate()")
         start = len(self.columns)
@@ -37,6 +43,8 @@ class Recorder:
         self.columns.extend(cols)
         if boolean:
             self._bool_columns.update(cols)
+        if internal:
+            self._internal_columns.update(cols)
         return slice(start, len(self.columns))
 
     def allocate(self):
@@ -44,10 +52,32 @@ class Recorder:
         self.data = np.full((self.n_rows, len(self.columns)), np.nan)
         return self.data
 
+    def staging_row(self, lead=0):
+        """A NaN-filled row to fill in place and copy into :attr:`data` per tick.
+
+        Parameters
+        ----------
+        lead : int
+            Entries before the row proper, for a block whose output vector starts with values
+            that are not recorded (its views then span both).
+
+        Returns
+        -------
+        (buffer, row) : ndarray (lead + width,), ndarray (width,)
+            ``row`` is ``buffer[lead:]``: column ``i`` of :attr:`data` is ``buffer[lead + i]``.
+        """
+        buffer = np.full(int(lead) + len(self.columns), np.nan)
+        return buffer, buffer[int(lead):]
+
     @property
     def bool_columns(self):
         """Names of the columns declared ``boolean`` (stored as 0/1 floats)."""
         return frozenset(self._bool_columns)
+
+    @property
+    def internal_columns(self):
+        """Names of the columns declared ``internal`` (working columns, not in the frame)."""
+        return frozenset(self._internal_columns)
 
     def column(self, name):
         """View of one column over the rows written so far."""
@@ -57,7 +87,8 @@ class Recorder:
         """The rows written so far as a pandas DataFrame (boolean groups as bool columns)."""
         import pandas as pd
 
-        frame = pd.DataFrame(self.data[:self.n].copy(), columns=self.columns)
-        for name in self._bool_columns:
+        kept = [i for i, name in enumerate(self.columns) if name not in self._internal_columns]
+        frame = pd.DataFrame(self.data[:self.n, kept], columns=[self.columns[i] for i in kept])
+        for name in self._bool_columns - self._internal_columns:
             frame[name] = frame[name].to_numpy() > 0.5
         return frame

@@ -164,3 +164,37 @@ def test_zero_deviation_holds_trim(design):
     # Exactly representable zeros propagate; only round-off of the trim subtraction remains.
     np.testing.assert_allclose(out.u, [TRIM.elevator_rad, TRIM.stabilizer_rad, TRIM.epr], atol=1e-12)
     assert abs(float(out.sigma[0])) < 1e-12
+
+
+@pytest.mark.parametrize("mode", ["fixed", "linear", "adaptive"])
+def test_stepper_is_step_to_the_last_bit(design, mode):
+    """The loop's stepper (state held inside, result written into a caller's buffer, commands
+    returned as floats) is the plain ``step`` recursion, bit for bit, in every mode."""
+    ys, refs = _signals(150)
+    ctrl = Controller.from_design(design, TRIM, RATE_HZ, rho=None if mode == "adaptive" else 2.0,
+                                  delta=0.05, mode=mode)
+    big = np.full(len(ctrl.result) + 7, np.nan)
+    result = big[5:5 + len(ctrl.result)]                  # a view inside a larger row, as the loop's
+    x = ctrl.initial_state(ys[0])
+    ctrl.load_state(x)
+    step = ctrl.stepper(result)
+    for k, (y, r) in enumerate(zip(ys, refs)):
+        x_next, out = ctrl.step(k / RATE_HZ, x, y, r)
+        rho_plain = out.rho
+        ctrl.load_state(x)                                # step() shares the held state; put it back
+        u = step(float(y[0]), float(y[1]), float(y[2]), float(r))
+        assert type(u) is tuple and u == tuple(out.u.tolist())
+        assert result[:len(x_next)].tobytes() == x_next.tobytes()
+        assert result.tobytes() == np.concatenate([x_next, out.record, result[len(x_next) + len(out.record):]]).tobytes()
+        assert ctrl.state.tobytes() == x_next.tobytes()
+        assert ctrl.last_rho == rho_plain
+        x = x_next
+    assert np.isnan(big[:5]).all() and np.isnan(big[5 + len(ctrl.result):]).all()   # nothing outside
+
+
+def test_stepper_refuses_a_result_buffer_it_cannot_fill(design):
+    ctrl = Controller.from_design(design, TRIM, RATE_HZ, rho=2.0, delta=0.05)
+    with pytest.raises(ValueError, match="contiguous"):
+        ctrl.stepper(np.empty(len(ctrl.result) + 1))
+    with pytest.raises(ValueError, match="contiguous"):
+        ctrl.stepper(np.empty(2 * len(ctrl.result))[::2])

@@ -200,3 +200,54 @@ def test_hooks_take_a_scenario_and_name_its_file(tmp_path):
         with pytest.raises(ScenarioError) as info:
             hooks.validate(HookPlant())
         assert str(info.value).startswith(f"{path}: faults[0].target_deg: ")
+
+
+# Fault sets covering every kind, overlapping, with and without release, for the short-path tests.
+_MIXED = [
+    [FaultSpec("runaway", 0.5, "stabilizer", rate_deg_s=2.0, stop="max", end_s=4.0)],
+    [FaultSpec("runaway", 0.0, "stabilizer", rate_deg_s=5.0, target_deg=-6.0)],
+    [FaultSpec("jam", 1.0, "elevator", position_deg=-3.0, end_s=3.0),
+     FaultSpec("loss_of_effectiveness", 0.7, "stabilizer", effectiveness=0.5, end_s=2.5, index=1)],
+    [FaultSpec("jam", 1.0, "elevator", end_s=2.0), FaultSpec("hardover", 2.5, "stabilizer", stop="min", index=1),
+     FaultSpec("airframe_damage", 1.5, damage_fraction=0.1, end_s=3.5, index=2)],
+]
+
+
+def _run(specs, full_pass, use_out):
+    """Commands, flags and hook calls of the hooks over 5 s, the short path allowed or not."""
+    plant = HookPlant(rate_deg_s=(20.0, 3.0))
+    hooks = FaultHooks(specs)
+    hooks.validate(plant)
+    out = np.empty(3)
+    rows = []
+    for k in range(301):
+        t = k / 60.0
+        u_ctrl = np.array([0.01 * np.sin(0.1 * k), -0.035 + 0.002 * np.cos(0.07 * k), 1.2])
+        if full_pass:
+            hooks._quiet_until_s = -np.inf        # every step through the full pass over the faults
+        u, active = hooks.apply(t, u_ctrl, plant.pos, plant, out) if use_out else hooks.apply(t, u_ctrl, plant.pos, plant)
+        assert (u is out) if use_out else (u is u_ctrl or u is hooks._u)
+        rows.append((u.copy(), bool(active)))
+        plant.step(u, DT)
+    return np.array([r[0] for r in rows]), [r[1] for r in rows], plant.calls
+
+
+@pytest.mark.parametrize("specs", _MIXED)
+def test_short_path_and_out_give_the_full_pass_to_the_last_bit(specs):
+    """Between onsets and releases apply() takes a short path (and keeps a command that no longer
+    changes); with ``out`` it writes into the caller's array. Neither changes a number."""
+    ref_u, ref_active, ref_calls = _run(specs, full_pass=True, use_out=False)
+    assert any(ref_active)
+    for use_out in (False, True):
+        u, active, calls = _run(specs, full_pass=False, use_out=use_out)
+        assert u.tobytes() == ref_u.tobytes()
+        assert active == ref_active and calls == ref_calls
+
+
+def test_runaway_command_is_the_ramp_formula_exactly():
+    plant = HookPlant()
+    t, u, pos, _ = fly([FaultSpec("runaway", 1.0, "stabilizer", rate_deg_s=2.0, stop="max")], plant, 5.0)
+    start, rate, stop = -2.0 * RAD_PER_DEG, 2.0 * RAD_PER_DEG, 3.0 * RAD_PER_DEG
+    on = t >= 1.0
+    expected = [min(start + rate * (ti - 1.0), stop) for ti in t[on]]
+    assert u[on, 1].tolist() == expected

@@ -95,10 +95,10 @@ def test_closed_loop_tracks_and_observer_converges(design):
 class _AlwaysRunaway:
     """A stand-in fault block for the order test: overrides the stabilizer command."""
 
-    def apply(self, t_s, u, positions, plant):
-        u = u.copy()
-        u[1] = 0.04
-        return u, t_s >= 0.0
+    def apply(self, t_s, u, positions, plant, out):
+        out[:] = u
+        out[1] = 0.04
+        return out, t_s >= 0.0
 
 
 def test_faults_sit_between_controller_and_plant(design):
@@ -225,3 +225,43 @@ def test_loop_commands_equal_the_plain_controller_step(design, mode):
     assert np.abs(table["cmd.stabilizer_rad"] - table["ctrl.stabilizer_rad"]).max() > math.radians(0.5)
     if mode == "adaptive":
         assert np.ptp(table["ctrl.rho"]) > 0.0            # the adaptive gain really moved
+
+
+class _AskedEveryTick(Monitor):
+    """The stock limits through check() on every tick (the loop checks a stock Monitor inline)."""
+
+    def check(self, outputs, commands):
+        self.calls.append(1)
+        return super().check(outputs, commands)
+
+
+@pytest.mark.parametrize("alpha_max_deg", [None, 0.3])
+def test_inline_monitor_is_check(design, alpha_max_deg):
+    """The loop's inline limits of the stock Monitor stop a flight where Monitor.check does, with
+    its words, and record the same table."""
+    kw = {} if alpha_max_deg is None else {"alpha_max_rad": TRIM.alpha_rad + math.radians(alpha_max_deg)}
+    asked = _AskedEveryTick(**kw)
+    object.__setattr__(asked, "calls", [])
+    a = _fly(design, duration_s=20.0, monitor=Monitor(**kw))
+    b = _fly(design, duration_s=20.0, monitor=asked)
+    assert len(asked.calls) == len(b.table)
+    assert (a.status, a.reason, a.stop_time_s) == (b.status, b.reason, b.stop_time_s)
+    assert a.status == ("ok" if alpha_max_deg is None else "diverged")
+    assert list(a.table.columns) == list(b.table.columns)
+    for name in a.table.columns:
+        assert a.table[name].to_numpy().tobytes() == b.table[name].to_numpy().tobytes(), name
+
+
+def test_non_finite_output_stops_the_run(design):
+    class _NaNPlant(LinearPlant):
+        def outputs(self, out=None):
+            out = super().outputs(out)
+            if self.time_s >= 1.0:
+                out[0] = math.nan                     # q: not one of the range-checked outputs
+            return out
+
+    plant = _plant(design, cls=_NaNPlant)
+    ctrl = Controller.from_design(design, TRIM, 60, rho=2.0, delta=0.05)
+    flight = fly(plant, ctrl, _climb(3.0, 60), TRIM, controller_rate_hz=60)
+    assert flight.status == "diverged" and flight.reason.startswith("non-finite plant output or command")
+    assert flight.stop_time_s == pytest.approx(1.0)

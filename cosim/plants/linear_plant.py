@@ -42,6 +42,24 @@ def _epr_range():
     return float(actuators.EPR_MIN), float(actuators.EPR_MAX)
 
 
+#: Rows per product in _matmul_rows: small enough that OpenBLAS runs each on the calling thread.
+_MATMUL_ROWS = 1024
+
+
+def _matmul_rows(a, b):
+    """``a @ b`` (complex) for a tall ``a``, computed in blocks of rows.
+
+    Each row of the product depends on that row of ``a`` alone, and the block products give the
+    same numbers as one product; but one product over thousands of rows is big enough for OpenBLAS
+    to hand to its worker threads, whose start and spin-wait cost more than the product itself on a
+    flight's worth of frames (and take a core from whatever else runs).
+    """
+    out = np.empty((a.shape[0], b.shape[1]), dtype=complex)
+    for i in range(0, a.shape[0], _MATMUL_ROWS):
+        np.matmul(a[i:i + _MATMUL_ROWS], b, out=out[i:i + _MATMUL_ROWS])
+    return out
+
+
 class LinearPlant:
     """Paper's linear longitudinal model around ``trim``, stepped at ``rate_hz``.
 
@@ -242,12 +260,12 @@ class LinearPlant:
                 xs[i] = x
             return xs
         Vinv = np.linalg.inv(V)
-        drive = inputs @ (Vinv @ self._Gam).T     # (m, 4) complex modal inputs
+        drive = _matmul_rows(inputs, (Vinv @ self._Gam).T)     # (m, 4) complex modal inputs
         z0 = Vinv @ x0
         modes = np.empty((m, 4), dtype=complex)
         for i in range(4):
             modes[:, i] = lfilter([1.0], [1.0, -lam[i]], drive[:, i], zi=[lam[i] * z0[i]])[0]
-        return (modes @ V.T).real
+        return _matmul_rows(modes, V.T).real
 
     def _advance(self, pos):
         # One product: x' = [Phi, Gam, -Gam u0] @ [x, pos, 1] (the trim offset folded in).
