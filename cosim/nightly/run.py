@@ -31,7 +31,9 @@ def _fly(task):
     from cosim.scenario import load_scenario
 
     scenario = load_scenario(task["path"])
-    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=True)
+    # The worker is the night's own process: cases that share a fault-free twin (the shared flight
+    # configuration) fly it once here.
+    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=True, reuse_twin=True)
     return {"status": result.status, "reason": result.reason, "metrics": result.metrics,
             "run_dir": str(result.run_dir)}
 
