@@ -224,6 +224,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     buf[lead + c_fault] = was_active = False      # (no faults: cmd.* copied from ctrl.* after the flight)
     status, reason = "ok", ""
     plant.outputs(out)
+    first_vals = out.tolist()
     y = out[_MEAS_IDX]
     if rng is not None:
         y = y + noise_std * rng.standard_normal(3)
@@ -232,6 +233,10 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     step_ctrl = controller.stepper(res)             # fills res, returns the commands as floats
     last_rho = type(controller).last_rho.fget
     outputs, set_inputs, step, check = plant.outputs, plant.set_inputs, plant.step, monitor.check
+    read_outputs = getattr(plant, "read_outputs", None)      # outputs(out) that returns the floats
+    if read_outputs is None:
+        def read_outputs(out):
+            return outputs(out).tolist()
     apply = None if faults is None else faults.apply
     # The stock monitor's limits, checked inline; its check() is called only to word a stop (a
     # monitor of another type is asked every tick).
@@ -248,9 +253,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     rows = 0                                      # rows recorded
     try:
         for j in range(n_ticks):
-            if j:
-                outputs(out)
-            vals = out.tolist()
+            vals = read_outputs(out) if j else first_vals
             if rng is None:
                 u = step_ctrl(vals[i_q], vals[i_vtas], vals[i_theta], ref[j])
             else:
@@ -270,7 +273,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
             rows = j + 1
             if not (fast_monitor and a_lo <= vals[i_alpha] <= a_hi and vals[i_alt] >= h_lo
                     and v_lo <= vals[i_vtas] <= v_hi and isfinite(sum(vals) + sum(u))):
-                why = check(vals, list(u))
+                why = check(list(vals), list(u))
                 if why is not None:
                     status, reason = "diverged", f"{why} at t = {k / rate_hz:.3f} s"
                     break

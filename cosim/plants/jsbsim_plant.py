@@ -440,6 +440,14 @@ class JSBSimPlant:
         out[:] = (q(), vt() * M_PER_FT, alpha(), theta(), gamma(), h(), elev(), stab(), epr())
         return out
 
+    def read_outputs(self, out):
+        """:meth:`outputs` into ``out`` that also returns the values as a tuple of floats (the
+        loop reads them as floats: this spares it converting ``out`` back)."""
+        q, vt, alpha, theta, gamma, h, elev, stab, epr = self._out_getters
+        values = (q(), vt() * M_PER_FT, alpha(), theta(), gamma(), h(), elev(), stab(), epr())
+        out[:] = values
+        return values
+
     def __getitem__(self, name):
         """Raw JSBSim property value (for diagnostics and tests)."""
         return self._fdm[name]

@@ -314,6 +314,10 @@ class LinearPlant:
         out[6:9] = self._pos
         return out
 
+    def read_outputs(self, out):
+        """:meth:`outputs` into ``out``, also returned as a list of floats (as the airframe's)."""
+        return self.outputs(out).tolist()
+
     def state_deviation(self):
         """Copy of the state deviation [q, V, alpha, theta] from trim."""
         return self._x.copy()
