@@ -84,6 +84,9 @@ class Monitor:
         return None
 
 
+_STOCK_CHECK = Monitor.check          # the loop checks inline only while this is Monitor's check
+
+
 @dataclass
 class Flight:
     """What one flight produced.
@@ -238,9 +241,9 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         def read_outputs(out):
             return outputs(out).tolist()
     apply = None if faults is None else faults.apply
-    # The stock monitor's limits, checked inline; its check() is called only to word a stop (a
-    # monitor of another type is asked every tick).
-    fast_monitor = type(monitor) is Monitor
+    # The stock monitor's limits, checked inline; its check() is called only to word a stop. A
+    # monitor of another type, or a replaced Monitor.check, is asked every tick.
+    fast_monitor = type(monitor) is Monitor and getattr(monitor.check, "__func__", None) is _STOCK_CHECK
     a_lo, a_hi = monitor.alpha_min_rad, monitor.alpha_max_rad
     h_lo = monitor.altitude_min_m
     v_lo, v_hi = monitor.vtas_min_mps, monitor.vtas_max_mps

@@ -265,3 +265,16 @@ def test_non_finite_output_stops_the_run(design):
     flight = fly(plant, ctrl, _climb(3.0, 60), TRIM, controller_rate_hz=60)
     assert flight.status == "diverged" and flight.reason.startswith("non-finite plant output or command")
     assert flight.stop_time_s == pytest.approx(1.0)
+
+
+def test_a_replaced_monitor_check_is_asked_every_tick(design, monkeypatch):
+    calls = []
+    real = Monitor.check
+
+    def counting(self, outputs, commands):
+        calls.append(1)
+        return real(self, outputs, commands)
+
+    monkeypatch.setattr(Monitor, "check", counting)
+    flight = _fly(design, duration_s=2.0)
+    assert len(calls) == len(flight.table) == 241
