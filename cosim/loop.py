@@ -173,11 +173,15 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         raise ValueError(f"controller rate {controller_rate_hz} Hz must divide plant rate {plant.rate_hz} Hz")
     n_ticks = len(reference_rad)
     n, l = controller.n, controller.l
-    # The recorder's columns, laid out so that a tick's producers write straight into one staging
-    # row: the controller's result vector [x_next, u, sigma, x_hat, v_l] is a view of it starting
-    # ``lead`` entries before the row proper (z and the sigma integral of x_next are not kept; its
-    # x_r becomes the next row's ctrl.x_r), and the plant outputs are read into it. A tick then
-    # records with one row copy. The table's column order is TABLE's, not this layout's.
+    adaptive = controller.mode == "adaptive"
+    noisy = noise is not None and noise.enabled
+    # The recorder holds what changes per tick, laid out so that a tick's producers write straight
+    # into one staging row: the controller's result vector [x_next, u, sigma, x_hat, v_l] is a view
+    # of it starting ``lead`` entries before the row proper (z and the sigma integral of x_next are
+    # not kept; its x_r is the next row's ctrl.x_r), and the plant outputs are read into it. A tick
+    # then records with one row copy. Columns known without the flight (time, reference, a fixed
+    # rho), or equal to recorded ones (ctrl.x_r from next.x_r; noise-free meas.*, fault-free cmd.*),
+    # go straight into the table (_flight_table's ``derived`` and ``alias``).
     lead = n + l
     rec = Recorder(n_ticks)
     c_next = rec.group("next", ["x_r", "eps"], internal=True)
@@ -186,13 +190,10 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     rec.group("ctrl", sig_names)
     c_xhat = rec.group("obs_d", [f"x{i}" for i in range(n)], internal=True)
     rec.group("v_l", [f"v{i}" for i in range(l)], internal=True)
-    rec.group("", ["time_s"])                                   # filled after the flight
-    rec.group("ref", ["fpa_rad"])                               # filled after the flight
     c_plant = rec.group("plant", OUTPUT_NAMES)
-    c_meas = rec.group("meas", MEAS_NAMES)
-    c_cmd = rec.group("cmd", CMD_NAMES)
-    c_xr = rec.group("ctrl", ["x_r"]).start                      # filled after the flight
-    c_rho = rec.group("ctrl", ["rho"]).start
+    c_meas = rec.group("meas", MEAS_NAMES) if noisy else None
+    c_cmd = rec.group("cmd", CMD_NAMES) if faults is not None else None
+    c_rho = rec.group("ctrl", ["rho"]).start if adaptive else None
     c_fault = rec.group("fault", ["active"], boolean=True).start
     data = rec.allocate()
     buf, row = rec.staging_row(lead)
@@ -200,7 +201,11 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
                      + [f"meas.{s}" for s in MEAS_NAMES] + [f"cmd.{s}" for s in CMD_NAMES]
                      + [f"ctrl.{s}" for s in ["elevator_rad", "stabilizer_rad", "epr"] + sig_names]
                      + ["ctrl.x_r", "ctrl.rho", "fault.active"])
-    adaptive = controller.mode == "adaptive"
+    alias = {}
+    if not noisy:
+        alias.update({f"meas.{s}": f"plant.{s}" for s in MEAS_NAMES})
+    if faults is None:
+        alias.update({f"cmd.{s}": f"ctrl.{s}" for s in CMD_NAMES})
 
     rng = None
     if noise is not None and noise.enabled:
@@ -221,7 +226,8 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
 
     out = view(c_plant)                             # the plant's outputs are read into the row
     surf, pos = out[_SURF], out[_POS]               # views, made once
-    meas, cmd = view(c_meas), view(c_cmd)
+    meas = view(c_meas) if noisy else None
+    cmd = view(c_cmd) if faults is not None else None
     res = buf[:len(controller.result)]              # the controller's result, in the row
     u_ctrl = view(c_ctrl_u)
     buf[lead + c_fault] = was_active = False      # (no faults: cmd.* copied from ctrl.* after the flight)
@@ -249,7 +255,8 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     v_lo, v_hi = monitor.vtas_min_mps, monitor.vtas_max_mps
     isfinite = math.isfinite
     i_q, i_vtas, i_theta, i_alpha, i_alt = _I_Q, _I_VTAS, _I_THETA, _I_ALPHA, _I_ALT
-    i_rho, i_fault = lead + c_rho, lead + c_fault
+    i_rho = None if c_rho is None else lead + c_rho
+    i_fault = lead + c_fault
     rate_hz = plant.rate_hz
     ref = np.asarray(reference_rad, dtype=float).tolist()     # Python floats: cheaper per tick
     last = n_ticks - 1
@@ -306,20 +313,15 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     if progress is not None:
         progress(n_ticks)
     rec.n = rows
-    c_time, c_ref = rec.columns.index("time_s"), rec.columns.index("ref.fpa_rad")
-    data[:rows, c_time] = np.arange(rows) * ratio / plant.rate_hz    # exactly k / rate, k = j * ratio
-    data[:rows, c_ref] = reference_rad[:rows]
-    if rows:
-        # x_r at the start of tick j is the state the tick before advanced it to.
-        data[0, c_xr] = x_r0
-        data[1:rows, c_xr] = data[:rows - 1, c_next.start]
+    derived = {"time_s": np.arange(rows) * ratio / plant.rate_hz,      # exactly k / rate, k = j * ratio
+               "ref.fpa_rad": np.asarray(reference_rad[:rows], dtype=float)}
+    x_r = np.empty(rows)                          # x_r at the start of each tick: the state the
+    if rows:                                      # tick before advanced it to
+        x_r[0] = x_r0
+        x_r[1:] = data[:rows - 1, c_next.start]
+    derived["ctrl.x_r"] = x_r
     if not adaptive:
-        data[:rows, c_rho] = controller.rho
-    if rng is None:
-        for dst, src in zip(range(c_meas.start, c_meas.stop), c_plant.start + _MEAS_IDX):
-            data[:rows, dst] = data[:rows, src]
-    if faults is None:
-        data[:rows, c_cmd] = data[:rows, c_ctrl_u]
+        derived["ctrl.rho"] = controller.rho
     extra_names, extra = [], None
     if lockstep is not None:
         n_frames = (rows - 1) * ratio
@@ -330,19 +332,20 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         lin = lockstep.replay(positions, tee.changes)[::ratio]
         extra_names = [f"linear.{name}" for name in LINEAR_NAMES]
         extra = lin[:rows, _LIN]
-    table = _flight_table(rec, table_columns, c_xhat, controller, trim, extra_names, extra)
+    table = _flight_table(rec, table_columns, derived, alias, c_xhat, controller, trim, extra_names, extra)
     stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
     return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
 
 
-def _flight_table(rec, columns, c_xhat, controller, trim, extra_names=(), extra=None):
+def _flight_table(rec, columns, derived, alias, c_xhat, controller, trim, extra_names=(), extra=None):
     """The recorded rows, ``extra`` columns, observer estimates in physical units (absolute) and the
     estimation error, as one DataFrame built once from one float array (plus the boolean columns).
 
-    Column order: ``columns`` (recorded columns, by name), then ``extra_names`` (the columns of
-    ``extra``, an array with a row per recorded row), then ``obs.<state>``, ``obs.err.<state>`` per
-    state, then ``obs.error_norm``. ``c_xhat`` is the slice of the recorded design-coordinate
-    estimate. ``obs.error_norm`` is ||T_x x - x_hat|| in design coordinates (the norm the paper's
+    Column order: ``columns``, then ``extra_names`` (the columns of ``extra``, an array with a row
+    per recorded row), then ``obs.<state>``, ``obs.err.<state>`` per state, then ``obs.error_norm``.
+    A column of ``columns`` is ``derived[name]`` (an array over the rows, or a constant), else the
+    recorder's column ``alias.get(name, name)``. ``c_xhat`` is the slice of the recorded
+    design-coordinate estimate. ``obs.error_norm`` is ||T_x x - x_hat|| in design coordinates (the norm the paper's
     observer error analysis uses, Figure 1); ``obs.err.<state>`` are the physical components
     x - x_hat.
     """
@@ -351,15 +354,19 @@ def _flight_table(rec, columns, c_xhat, controller, trim, extra_names=(), extra=
     rows = rec.n
     data = rec.data[:rows]
     col = {name: i for i, name in enumerate(rec.columns)}
+
+    def column(name):
+        return derived[name] if name in derived else data[:, col[alias.get(name, name)]]
+
     xhat_d = np.ascontiguousarray(data[:, c_xhat])
     T_x = controller.T_x
     xhat_phys = np.linalg.solve(T_x, xhat_d.T).T
     x_true = np.column_stack([
-        data[:, col["ctrl.x_r"]],
-        data[:, col["plant.q_rad_s"]],
-        data[:, col["plant.vtas_mps"]] - trim.vtas_mps,
-        data[:, col["plant.alpha_rad"]] - trim.alpha_rad,
-        data[:, col["plant.theta_rad"]] - trim.theta_rad,
+        column("ctrl.x_r"),
+        column("plant.q_rad_s"),
+        column("plant.vtas_mps") - trim.vtas_mps,
+        column("plant.alpha_rad") - trim.alpha_rad,
+        column("plant.theta_rad") - trim.theta_rad,
     ])
     trim_abs = np.array([0.0, 0.0, trim.vtas_mps, trim.alpha_rad, trim.theta_rad])
     err_d = x_true @ T_x.T - xhat_d
@@ -370,14 +377,17 @@ def _flight_table(rec, columns, c_xhat, controller, trim, extra_names=(), extra=
         names += [f"obs.{name}", f"obs.err.{name}"]
     names.append("obs.error_norm")
     values = np.empty((rows, len(names)))
-    # The recorded float columns, copied as runs of adjacent recorder columns (a few block copies).
-    src = [col[c] for c in floats]
+    # Recorded columns are copied as runs of adjacent recorder columns (a few block copies).
+    src = [None if c in derived else col[alias.get(c, c)] for c in floats]
     start = 0
     while start < len(src):
         stop = start + 1
-        while stop < len(src) and src[stop] == src[stop - 1] + 1:
-            stop += 1
-        values[:, start:stop] = data[:, src[start]:src[stop - 1] + 1]
+        if src[start] is None:
+            values[:, start] = derived[floats[start]]
+        else:
+            while stop < len(src) and src[stop] is not None and src[stop] == src[stop - 1] + 1:
+                stop += 1
+            values[:, start:stop] = data[:, src[start]:src[stop - 1] + 1]
         start = stop
     j = len(floats)
     if len(extra_names):

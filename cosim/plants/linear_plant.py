@@ -260,11 +260,10 @@ class LinearPlant:
                 xs[i] = x
             return xs
         Vinv = np.linalg.inv(V)
-        drive = _matmul_rows(inputs, (Vinv @ self._Gam).T)     # (m, 4) complex modal inputs
+        modes = _matmul_rows(inputs, (Vinv @ self._Gam).T)     # (m, 4) complex modal inputs ...
         z0 = Vinv @ x0
-        modes = np.empty((m, 4), dtype=complex)
-        for i in range(4):
-            modes[:, i] = lfilter([1.0], [1.0, -lam[i]], drive[:, i], zi=[lam[i] * z0[i]])[0]
+        for i in range(4):                                      # ... filtered in place into the modes
+            modes[:, i] = lfilter([1.0], [1.0, -lam[i]], modes[:, i], zi=[lam[i] * z0[i]])[0]
         return _matmul_rows(modes, V.T).real
 
     def _advance(self, pos):
