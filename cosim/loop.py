@@ -153,7 +153,8 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     trim : TrimPoint
         The plant's trim (for deviations in the recorded observer error).
     faults : cosim.faults.FaultHooks, optional
-        Applied between controller and plant each tick.
+        Applied between controller and plant each tick; its ``apply(t_s, u_cmd, positions, plant,
+        out)`` writes the commands to send into ``out`` (a view of the tick's row).
     lockstep : LinearPlant, optional
         Linear model driven with the airframe's positions of every frame, computed after the flight
         (recorded as ``linear.*``).
@@ -208,7 +209,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         alias.update({f"cmd.{s}": f"ctrl.{s}" for s in CMD_NAMES})
 
     rng = None
-    if noise is not None and noise.enabled:
+    if noisy:
         rng = np.random.default_rng(noise.seed)
         noise_std = np.array([noise.q_rad_s, noise.vtas_mps, noise.theta_rad])
 
@@ -230,7 +231,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     cmd = view(c_cmd) if faults is not None else None
     res = buf[:len(controller.result)]              # the controller's result, in the row
     u_ctrl = view(c_ctrl_u)
-    buf[lead + c_fault] = was_active = False      # (no faults: cmd.* copied from ctrl.* after the flight)
+    buf[lead + c_fault] = was_active = False      # fault.active: written when it changes
     status, reason = "ok", ""
     plant.outputs(out)
     first_vals = out.tolist()

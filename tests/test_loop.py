@@ -278,3 +278,25 @@ def test_a_replaced_monitor_check_is_asked_every_tick(design, monkeypatch):
     monkeypatch.setattr(Monitor, "check", counting)
     flight = _fly(design, duration_s=2.0)
     assert len(calls) == len(flight.table) == 241
+
+
+def test_recorder_staging_row_and_internal_columns():
+    from cosim.record import Recorder
+
+    rec = Recorder(3)
+    a = rec.group("a", ["x", "y"])
+    scratch = rec.group("s", ["z"], internal=True)
+    flag = rec.group("f", ["on"], boolean=True)
+    data = rec.allocate()
+    buf, row = rec.staging_row(lead=2)
+    assert buf.shape == (2 + 4,) and np.shares_memory(buf, row) and np.isnan(buf).all()
+    for j in range(2):
+        buf[:2] = -1.0                                 # the lead is not recorded
+        buf[2 + a.start:2 + a.stop] = [j, 10 * j]
+        buf[2 + scratch.start] = 99.0
+        buf[2 + flag.start] = j == 1
+        data[j] = row
+    rec.n = 2
+    frame = rec.to_frame()
+    assert list(frame.columns) == ["a.x", "a.y", "f.on"] and rec.internal_columns == {"s.z"}
+    assert frame["a.y"].tolist() == [0.0, 10.0] and frame["f.on"].tolist() == [False, True]
