@@ -18,7 +18,8 @@ Figures, all on the project's airframe at 120 Hz:
 * ``campaign_efficiency_2w``: campaign throughput on 2 workers over 2 x the 1-worker throughput,
   both measured in this call, once the workers have started (goal >= 0.85); the efficiency with
   the start-up included is in the details (:func:`campaign_efficiency_2w`);
-* ``peak_rss_mb``: peak resident memory of a child process running a 600 s ``stab_runaway``.
+* ``peak_rss_mb``: peak resident memory of a child process running a 600 s ``nominal`` (all three
+  flights fly the whole 600 s; stab_runaway would be lost at 151 s).
 """
 
 import dataclasses
@@ -29,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -36,6 +38,8 @@ from cosim import PROJECT_ROOT
 from cosim.units import RAD_PER_DEG
 
 SCENARIO = PROJECT_ROOT / "scenarios" / "stab_runaway.toml"
+#: What peak_rss_mb flies for 600 s: a case that flies the whole time (see peak_rss_mb).
+RSS_SCENARIO = PROJECT_ROOT / "scenarios" / "nominal.toml"
 CAMPAIGN = PROJECT_ROOT / "campaigns" / "runaway_envelope.toml"
 #: Overrides of every benchmarked scenario: none, the scenarios fly as shipped. A flight the monitor
 #: stops early is still measured (frames per second over the frames flown); its status and stop time
@@ -261,9 +265,9 @@ def machine_parallel_efficiency(quick=False):
 
 _RSS_CHILD = """
 import json, resource, sys, tempfile
-from cosim.bench import _scenario
 from cosim.runner import run_scenario
-sc = _scenario(float(sys.argv[1]))
+from cosim.scenario import load_scenario
+sc = load_scenario(sys.argv[2], overrides={"scenario.duration_s": float(sys.argv[1])})
 with tempfile.TemporaryDirectory(prefix="cosim_bench_rss_") as tmp:
     result = run_scenario(sc, tmp + "/run", progress=False, write_report=False)
 # Linux reports ru_maxrss in KiB.
@@ -272,21 +276,22 @@ print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_max
 """
 
 
-def peak_rss_mb(quick=False, duration_s=600.0):
-    """Peak resident memory (MiB) of a fresh process flying stab_runaway for ``duration_s``, no report.
+def peak_rss_mb(quick=False, duration_s=600.0, scenario=RSS_SCENARIO):
+    """Peak resident memory (MiB) of a fresh process flying ``scenario`` for ``duration_s``, no report.
 
-    The recorder allocates the whole duration up front, so a run the monitor stops early (``status``
-    and ``reason`` say so) has still held the full-length recording arrays.
+    The default is the fault-free ``nominal`` case: stab_runaway held for 600 s is lost at 151 s
+    (``scenarios/stab_runaway_long.toml``), and a run the monitor stops early builds its tables for
+    the time flown only. ``status`` and ``reason`` say how the measured run ended.
     """
     duration = QUICK_DURATION_S if quick else float(duration_s)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(PROJECT_ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
-    proc = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(duration)], cwd=PROJECT_ROOT, env=env,
+    proc = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(duration), str(scenario)], cwd=PROJECT_ROOT, env=env,
                           capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"peak_rss child failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
     figures = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {**figures, "duration_s": duration}
+    return {**figures, "duration_s": duration, "scenario": str(Path(scenario).relative_to(PROJECT_ROOT))}
 
 
 #: The rest of :func:`run_all` after the stepping pair: figure name -> function.

@@ -44,7 +44,7 @@ def main(args):
           f"whose efficiency with worker start-up included was {d['campaign_efficiency_2w']['end_to_end_efficiency']:.3f} "
           f"(first results after {d['campaign_efficiency_2w']['one_worker']['first_results_s']:.2f} s on 1 worker, "
           f"{d['campaign_efficiency_2w']['two_workers']['first_results_s']:.2f} s on 2); "
-          f"the {rss['duration_s']:.0f} s run ended {rss['status']}" + (f" ({rss['reason']})" if rss.get("reason") else ""))
+          f"the {rss['duration_s']:.0f} s run of {rss['scenario']} ended {rss['status']}" + (f" ({rss['reason']})" if rss.get("reason") else ""))
     for name, goal in result["goals"].items():
         value = result["figures"][name]
         print(f"goal {name} {goal['goal']}: {value:.3f} -> {'met' if goal['met'] else 'NOT met'}")
