@@ -182,6 +182,8 @@ class WorkerPool:
         See :func:`map_tasks`. The pool is closed when the generator ends (killed when it is closed
         early or raises).
         """
+        if not self._slots:
+            raise RuntimeError("this WorkerPool has been closed (a pool maps once)")
         slots = self._slots
         pending = iter(enumerate(tasks))
         task_of = {}

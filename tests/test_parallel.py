@@ -7,7 +7,9 @@ import os
 import signal
 import time
 
-from cosim.parallel import TaskOutcome, map_tasks
+import pytest
+
+from cosim.parallel import TaskOutcome, WorkerPool, map_tasks
 
 
 def square(x):
@@ -34,6 +36,16 @@ def test_all_tasks_yield_one_outcome_each():
     assert all(o.worker.rsplit(":", 1)[1].isdigit() for o in outcomes)
     # Two workers, so at most two distinct worker processes ran the tasks.
     assert 1 <= len({o.worker for o in outcomes}) <= 2
+
+
+def test_a_pool_started_before_its_tasks_runs_them_once_on_its_own_workers():
+    pool = WorkerPool(2)               # the workers start now; the tasks are made afterwards
+    tasks = [("ok", v) for v in range(5)]
+    outcomes = list(pool.map(misbehave, tasks))
+    assert sorted(o.value[0] for o in outcomes) == [v * v for v in range(5)]
+    assert len({o.value[1] for o in outcomes}) <= 2 and os.getpid() not in {o.value[1] for o in outcomes}
+    with pytest.raises(RuntimeError, match="closed"):
+        list(pool.map(misbehave, tasks))     # a pool maps once: its workers have exited
 
 
 def test_raise_and_worker_death_are_recorded_and_the_rest_goes_on():
