@@ -98,9 +98,9 @@ class Controller:
     adaptive: dict = field(default_factory=dict)
     T_x: np.ndarray = None       # design coordinates of the physical state: x_d = T_x x_phys
     _w: np.ndarray = None        # scratch input vector [x, y_meas, fpa_ref, 1] (its last entry stays 1)
-    _res: np.ndarray = None      # scratch result vector M w (see step_into)
+    _res: np.ndarray = None      # scratch result vector M w (see stepper)
     _rho: list = None            # [rho of the last step]
-    _views: tuple = None         # (w state, res x_next, w y_meas) views, made once
+    _y_view: np.ndarray = None   # the measurements' entries of w, a view made once
     _u_nl0: tuple = None         # (elevator, stabilizer) of u_nl[:, 0], for the common l = 1 case
 
     # -- construction -----------------------------------------------------------------------------
@@ -231,7 +231,7 @@ class Controller:
         res = np.empty(M.shape[0])
         return cls(rate_hz=int(rate_hz), mode=mode, rho=rho, delta=delta, n=n, l=l, M=M, u_nl=u_nl,
                    z0_map=z0_map, eps_decay=eps_decay, eps_gain=eps_gain, eps0=eps0, adaptive=adaptive,
-                   T_x=T_x, _w=w, _res=res, _rho=[rho], _views=(w[:nx + 1], res[:nx + 1], w[nx + 1:nx + 4]),
+                   T_x=T_x, _w=w, _res=res, _rho=[rho], _y_view=w[nx + 1:nx + 4],
                    _u_nl0=(float(u_nl[0, 0]), float(u_nl[1, 0])))
 
     # -- block interface --------------------------------------------------------------------------
@@ -273,7 +273,7 @@ class Controller:
         Notes
         -----
         A pure function of its arguments, returning fresh arrays; it shares the scratch vectors
-        with :meth:`step_into`, whose held state it overwrites.
+        with :meth:`stepper`, whose held state it overwrites.
         """
         nx = self.n + self.l + 1
         self._w[:nx + 1] = x
@@ -282,34 +282,22 @@ class Controller:
 
     # -- allocation-free stepping (the loop) --------------------------------------------------------
     def load_state(self, x):
-        """Make ``x`` (see :attr:`state_names`) the state :meth:`step_into` starts from."""
+        """Make ``x`` (see :attr:`state_names`) the state a :meth:`stepper` starts from."""
         self._w[:self.n + self.l + 2] = x
 
     @property
     def state(self):
-        """View of the state :meth:`step_into` advances (read-only by convention)."""
+        """View of the state a :meth:`stepper` advances (read-only by convention)."""
         return self._w[:self.n + self.l + 2]
-
-    def step_into(self, y_meas, fpa_ref_rad):
-        """:meth:`step` on the state held inside the controller (:meth:`load_state`), advanced in place.
-
-        The same arithmetic as :meth:`step`, without allocating: the result vector
-        ``[x_next, u, sigma, x_hat, v_l]`` is a scratch array overwritten by the next call (slice it
-        with :attr:`u_slice`, :attr:`record_slice`; :meth:`unpack` names its parts). One flight at a
-        time per controller.
-        """
-        res = self._evaluate(y_meas, fpa_ref_rad)
-        w_state, res_state, _ = self._views
-        w_state[:] = res_state
-        return res
 
     @property
     def result(self):
-        """The scratch result vector :meth:`step_into` fills (and returns) on every call."""
+        """The scratch result vector a :meth:`stepper` fills by default, on every call."""
         return self._res
 
     def stepper(self, result=None):
-        """:meth:`step_into` as one function with everything it reads bound once (the loop's path).
+        """Allocation-free stepping on the state held in the controller (:meth:`load_state`), as one
+        function with everything it reads bound once (the loop's path).
 
         Parameters
         ----------
@@ -403,7 +391,7 @@ class Controller:
         w = self._w
         if res is None:
             res = self._res
-        self._views[2][:] = y_meas
+        self._y_view[:] = y_meas
         w[nx + 4] = fpa_ref_rad
         self.M.dot(w, res)                # into the scratch result (positional out: the fast path)
         if self.mode == "adaptive":

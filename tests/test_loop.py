@@ -189,7 +189,7 @@ def test_aerodynamic_faults_reach_the_lockstep_model(design, spec):
 
 @pytest.mark.parametrize("mode", ["fixed", "adaptive"])
 def test_loop_commands_equal_the_plain_controller_step(design, mode):
-    """The loop's allocation-free path (Controller.step_into, state kept inside the controller) gives
+    """The loop's allocation-free path (Controller.stepper, state kept inside the controller) gives
     the numbers of the plain ``Controller.step`` recursion on the recorded inputs, with noise, two
     plant frames per tick, and a fault overriding a command (which must not disturb the state)."""
     from cosim.faults import FaultHooks
