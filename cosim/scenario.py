@@ -127,6 +127,11 @@ class FaultSpec:
     source: str = field(default="", compare=False)    # the scenario file, for FaultHooks' errors
 
 
+def _set_fields(spec) -> dict:
+    """A dataclass's fields that are not None, as a dict."""
+    return {k: v for k, v in asdict(spec).items() if v is not None}
+
+
 @dataclass(frozen=True)
 class ActuatorOverride:
     """Overrides of one surface's actuator model; None keeps the airframe's default."""
@@ -137,7 +142,7 @@ class ActuatorOverride:
 
     def as_overrides(self) -> dict:
         """The set keys only, as the plants' ``actuators=`` argument expects them."""
-        return {k: v for k, v in asdict(self).items() if v is not None}
+        return _set_fields(self)
 
 
 @dataclass(frozen=True)
@@ -149,7 +154,8 @@ class TurbulenceSpec:
     severity: int | None = None
 
     def as_plant_dict(self) -> dict:
-        return {k: v for k, v in asdict(self).items() if v is not None}
+        """The set keys only, as the airframe's ``turbulence=`` argument expects them."""
+        return _set_fields(self)
 
 
 @dataclass(frozen=True)
