@@ -25,7 +25,8 @@ import numpy as np
 from cosim import PROJECT_ROOT
 from cosim.controller import Controller
 from cosim.loop import OUTPUT_NAMES, Monitor, fly
-from cosim.outputs import atomic_folder, write_json_atomic
+from cosim.errors import ScenarioError
+from cosim.outputs import MARKER_KEY, atomic_path, check_output_dir, child_folder, output_folder, write_json_atomic
 from cosim.plants.linear_plant import LinearPlant
 from cosim.provenance import hash_object, stamp
 from cosim.units import RAD_PER_DEG
@@ -47,8 +48,18 @@ class RunResult:
 
 
 def default_run_dir(scenario):
-    """``reports/runs/<scenario name>`` under the project root."""
-    return PROJECT_ROOT / "reports" / "runs" / scenario.name
+    """``reports/runs/<scenario name>`` under the project root.
+
+    Raises ScenarioError when the name is not a plain folder name (``.``, ``..``, a path), which
+    would put the run folder outside reports/runs or make it reports/runs itself.
+    """
+    root = PROJECT_ROOT / "reports" / "runs"
+    path = child_folder(root, scenario.name)
+    if path is None:
+        raise ScenarioError(scenario.source, "scenario.name",
+                            f"{scenario.name!r} is not a plain folder name; the run folder "
+                            "reports/runs/<name> must be a folder inside reports/runs")
+    return path
 
 
 def design_key(scenario):
@@ -342,14 +353,17 @@ def measure_scenario(scenario, progress=None, design=None, reuse_twin=False):
     return flown, metrics
 
 
-def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None, reuse_twin=False):
+def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None, reuse_twin=False,
+                 force=False):
     """Fly ``scenario`` and write its run folder.
 
     Parameters
     ----------
     scenario : cosim.scenario.Scenario
     out_dir : path, optional
-        The run folder; default ``reports/runs/<scenario name>``. Replaced when it exists.
+        The run folder; default ``reports/runs/<scenario name>``. Checked before anything flies
+        (:func:`cosim.outputs.check_output_dir`): a previous run folder is replaced, a folder that is
+        not the harness's own is refused.
     progress : bool, optional
         Show a progress bar; default: only when stderr is a terminal and this is not a worker
         process.
@@ -359,6 +373,9 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
         The triple of :func:`load_design`, when the caller has built it already.
     reuse_twin : bool
         See :func:`fly_scenario`; the manifest records whether the twin was reused.
+    force : bool
+        Write into a folder that is not a run folder of the harness, file by file, keeping every
+        other file in it.
 
     Returns
     -------
@@ -367,18 +384,24 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
         a trim failure or an interruption raises and leaves no folder.
     """
     run_dir = Path(out_dir) if out_dir is not None else default_run_dir(scenario)
+    mode = check_output_dir(run_dir, "run", force=force)
     flown, metrics = measure_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
     table = flown["table"]
     manifest = build_manifest(scenario, flown)
-    with atomic_folder(run_dir) as tmp:
-        table.to_parquet(tmp / "timeseries.parquet", index=False)
-        write_json_atomic(tmp / "metrics.json", metrics)
-        write_json_atomic(tmp / "manifest.json", manifest)
-        write_json_atomic(tmp / "design.json", flown["design"])
+    with output_folder(run_dir, "run", mode) as folder:
+        # Each file atomically: with --force the folder is the user's, not a temporary one.
+        with atomic_path(folder / "timeseries.parquet") as tmp:
+            table.to_parquet(tmp, index=False)
+        write_json_atomic(folder / "metrics.json", metrics)
+        write_json_atomic(folder / "design.json", flown["design"])
+        files = ["timeseries.parquet", "metrics.json", "design.json", "manifest.json"]
         if write_report:
             from cosim.report.run_report import write_run_report
 
-            write_run_report(tmp / "report.html", table, metrics, manifest, design=flown["design"])
+            write_run_report(folder / "report.html", table, metrics, manifest, design=flown["design"])
+            files.append("report.html")
+        # Last, so a run folder with a manifest is complete; the list is what a later run may replace.
+        write_json_atomic(folder / "manifest.json", {**manifest, MARKER_KEY: {"kind": "run", "files": sorted(files)}})
     return RunResult(status=flown["status"]["status"], reason=flown["status"]["reason"], metrics=metrics,
                      run_dir=run_dir)
 

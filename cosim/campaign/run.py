@@ -10,7 +10,8 @@ from pathlib import Path
 from cosim.campaign.executors import make_executor
 from cosim.campaign.store import ResultStore
 from cosim.campaign.worker import designs_for, execute_run, failure_row, make_task
-from cosim.outputs import write_json_atomic
+from cosim.errors import InputError
+from cosim.outputs import MARKER_KEY, check_output_dir, check_output_file, is_output, write_json_atomic
 from cosim.provenance import hash_object, stamp
 
 #: results.parquet is rewritten at most this often while runs complete (and always at the end).
@@ -34,8 +35,28 @@ class CampaignResult:
     table: object
 
 
+def check_campaign_outputs(campaign, out_dir, force=False):
+    """Refuse, before anything is written, a campaign folder the harness may not write.
+
+    ``out_dir`` must be missing, empty or a campaign folder of the harness (``force``: any folder; see
+    :func:`cosim.outputs.check_output_dir`). A run's folder ``runs/<run_id>`` is replaced by its
+    worker, so one that exists must be a run folder of the harness, ``force`` or not.
+    """
+    out_dir = Path(out_dir)
+    check_output_dir(out_dir, "campaign", force=force)
+    for name in ("campaign.json", "results.parquet", "report.html"):
+        check_output_file(out_dir / name)
+    runs = out_dir / "runs"
+    if runs.is_dir():
+        for run in campaign.runs:
+            run_dir = runs / run.run_id
+            if run_dir.exists() and not is_output(run_dir, "run"):
+                raise InputError(run_dir, "--out", "is not a run folder of the harness, and this campaign "
+                                                   "would replace it; nothing written")
+
+
 def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True, write_report=True,
-                 run_fn=execute_run, on_outcome=None):
+                 run_fn=execute_run, on_outcome=None, force=False):
     """Execute every run of ``campaign`` not already done in ``out_dir``.
 
     Parameters
@@ -56,12 +77,16 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
         The picklable function run per task (default :func:`cosim.campaign.worker.execute_run`).
     on_outcome : callable, optional
         Called with each :class:`cosim.parallel.TaskOutcome` in the parent, after its row is stored.
+    force : bool
+        Write into an ``out_dir`` that is not a campaign folder of the harness, keeping every other
+        file in it (see :func:`check_campaign_outputs`).
 
     Returns
     -------
     CampaignResult
     """
     out_dir = Path(out_dir)
+    check_campaign_outputs(campaign, out_dir, force=force)
     store = ResultStore(out_dir, campaign.campaign_hash)
     order = [run.run_id for run in campaign.runs]
     done = _still_current(campaign, store)
@@ -69,7 +94,7 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
     # Connect before writing anything, so a bad scheduler address leaves no folder behind.
     executor = make_executor(workers, scheduler) if pending else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    manifest = {"campaign": campaign.as_dict(), "provenance": stamp(),
+    manifest = {MARKER_KEY: {"kind": "campaign"}, "campaign": campaign.as_dict(), "provenance": stamp(),
                 "started_utc": _now(), "state": "running", "runs_total": len(order),
                 "runs_skipped": len(order) - len(pending)}
     executed = failed_now = 0

@@ -6,7 +6,10 @@ from pathlib import Path
 def add_arguments(parser):
     parser.add_argument("campaign", type=Path, help="campaign file (TOML)")
     parser.add_argument("--out", type=Path, required=True,
-                        help="campaign folder; rerunning into the same folder resumes")
+                        help="campaign folder; rerunning into the same folder resumes; any folder that is "
+                             "not a campaign folder is refused (see --force), a file always refused")
+    parser.add_argument("--force", action="store_true",
+                        help="write into an --out folder that is not a campaign folder, keeping every other file there")
     parser.add_argument("--workers", type=int, default=None,
                         help="local worker processes (default: one per core); ignored with --scheduler")
     parser.add_argument("--scheduler", default=None,
@@ -25,7 +28,7 @@ def main(args):
         raise InputError("--workers", str(args.workers), "must be >= 1")
     campaign = load_campaign(args.campaign)
     result = run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler,
-                          progress=not args.no_progress, write_report=not args.no_report)
+                          progress=not args.no_progress, write_report=not args.no_report, force=args.force)
     print(f"{campaign.name}: {result.total} runs ({result.skipped} already done, {result.executed} run now, "
           f"{result.failed} failed) -> {result.out_dir / 'results.parquet'}")
     return 1 if result.failed else 0

@@ -43,9 +43,11 @@ def report_lines(lin, verdict, trim, aircraft):
 
 def main(args):
     from cosim.linearize import INPUT_NAMES, STATE_NAMES, compare, linearize_plant, paper_model
-    from cosim.outputs import write_json_atomic
+    from cosim.outputs import check_output_file, write_json_atomic
     from cosim.plants.jsbsim_plant import JSBSimPlant
 
+    if args.json:
+        check_output_file(args.json, option="--json")   # before the trim: a bad path writes nothing
     paper_A, paper_B, point = paper_model()
     with JSBSimPlant(aircraft=args.aircraft) as plant:
         trim = plant.trim(mass_kg=point["mass_kg"], vtas_mps=point["vtas_mps"],

@@ -9,7 +9,11 @@ import sys
 
 def add_arguments(parser):
     parser.add_argument("scenario_dir", nargs="?", default="scenarios", help="folder of scenario TOML files (default: scenarios/)")
-    parser.add_argument("--out", required=True, help="night output folder: runs/, summary.json, index.html")
+    parser.add_argument("--out", required=True,
+                        help="night output folder: runs/, summary.json, index.html; a previous night folder "
+                             "is reused, any other folder refused (see --force), a file always refused")
+    parser.add_argument("--force", action="store_true",
+                        help="write into an --out folder that is not a night folder, keeping every other file there")
     parser.add_argument("--history", default="reports/history.sqlite", help="SQLite history (default: reports/history.sqlite)")
     parser.add_argument("--baseline", default=None,
                         help="baseline name to judge against (default: 'default', skipped when never accepted; "
@@ -49,7 +53,7 @@ def main(args):
         sweep = {"scenario": args.sweep, "key": args.sweep_key, "amplitudes": amplitudes, "bound_deg": bound}
     summary = run_night(args.scenario_dir, args.out, args.history, baseline_name=args.baseline or "default",
                         baseline_root=args.baseline_root, workers=args.workers,
-                        require_baseline=args.baseline is not None, sweep=sweep)
+                        require_baseline=args.baseline is not None, sweep=sweep, force=args.force)
     counts = ", ".join(f"{k}: {v}" for k, v in sorted(summary["counts"].items()))
     print(f"night {summary['night']['id']} {summary['night']['state']}: {counts}; index: {args.out}/index.html",
           file=sys.stderr)

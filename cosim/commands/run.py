@@ -11,7 +11,11 @@ from pathlib import Path
 def add_arguments(parser):
     parser.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/stab_runaway.toml")
     parser.add_argument("--out", metavar="DIR", default=None,
-                        help="run folder (default: reports/runs/<scenario name>)")
+                        help="run folder (default: reports/runs/<scenario name>); a previous run folder is "
+                             "replaced, any other folder refused (see --force), a file always refused")
+    parser.add_argument("--force", action="store_true",
+                        help="write into an --out folder that is not a run folder: the run's files are "
+                             "written into it and every other file there is kept")
     parser.add_argument("--no-report", action="store_true", help="skip report.html")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                         help="override a scenario key, e.g. --set controller.rho=0 (TOML value syntax)")
@@ -41,7 +45,7 @@ def main(args):
 
     scenario = load_scenario(args.scenario, overrides=_overrides(args.set, args.scenario) or None)
     result = run_scenario(scenario, None if args.out is None else Path(args.out),
-                          write_report=not args.no_report)
+                          write_report=not args.no_report, force=args.force)
     for line in summary_lines(result):
         print(line)
     m = result.metrics

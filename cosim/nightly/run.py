@@ -21,7 +21,7 @@ from cosim.nightly import baseline as baseline_store
 from cosim.nightly.coverage import fault_coverage, find_design
 from cosim.nightly.history import History
 from cosim.nightly.judge import PASSING, judge
-from cosim.outputs import write_json_atomic
+from cosim.outputs import MARKER_KEY, check_output_dir, check_output_file, child_folder, write_json_atomic
 from cosim.provenance import git_revision, package_versions
 
 
@@ -33,7 +33,8 @@ def _fly(task):
     scenario = load_scenario(task["path"])
     # The worker is the night's own process: cases that share a fault-free twin (the shared flight
     # configuration) fly it once here.
-    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=True, reuse_twin=True)
+    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=True, reuse_twin=True,
+                          force=task.get("force", False))
     return {"status": result.status, "reason": result.reason, "metrics": result.metrics,
             "run_dir": str(result.run_dir)}
 
@@ -159,6 +160,7 @@ def _write_outputs(out_dir, history, night_id, entries, changes, sweep=None):
     night = history.night(night_id)
     failing = [e for e in entries if e["status"] not in PASSING]
     summary = {
+        MARKER_KEY: {"kind": "night"},
         "night": night,
         "exit_status": 1 if failing or night["state"] != "complete" else 0,
         "counts": dict(Counter(e["status"] for e in entries)),
@@ -182,8 +184,36 @@ def _json_safe(obj):
     return obj
 
 
+def check_night_outputs(out_dir, history_path, scenarios, sweep=None, force=False):
+    """Refuse, before anything is written, a night whose outputs would land where they must not.
+
+    ``out_dir`` must be missing, empty or a night folder of the harness (``force``: any folder; see
+    :func:`cosim.outputs.check_output_dir`); each ``runs/<scenario name>`` inside it a run folder
+    (or, with ``force``, any folder); each validity-sweep point folder missing or a run folder;
+    ``history_path`` a file that can be written. Returns ``scenario name -> run folder``.
+    """
+    out_dir = Path(out_dir)
+    check_output_dir(out_dir, "night", force=force)
+    for name in ("summary.json", "index.html"):
+        check_output_file(out_dir / name)
+    check_output_file(history_path, option="--history")
+    run_dirs = {}
+    for path, scenario in scenarios:
+        run_dir = child_folder(out_dir / "runs", scenario.name)
+        if run_dir is None:
+            raise InputError(path, "scenario.name", f"{scenario.name!r} is not a plain folder name for "
+                                                    f"{out_dir / 'runs'}/<name>")
+        check_output_dir(run_dir, "run", force=force)
+        run_dirs[scenario.name] = run_dir
+    if sweep is not None:
+        check_output_file(out_dir / "validity_sweep" / "sweep.json")
+        for i in range(len(sweep["amplitudes"])):
+            check_output_dir(out_dir / "validity_sweep" / f"point_{i}", "run")
+    return run_dirs
+
+
 def run_night(scenario_dir, out_dir, history_path, baseline_name="default", baseline_root=None, workers=None,
-              require_baseline=False, sweep=None, log=sys.stderr):
+              require_baseline=False, sweep=None, log=sys.stderr, force=False):
     """Fly and judge one night. Returns the summary dict (``summary["exit_status"]`` is 0 or 1).
 
     Parameters
@@ -206,6 +236,9 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         ``{scenario, key, amplitudes, bound_deg}``: after the night, fly an amplitude sweep of the named
         scenario (see :func:`cosim.validity.run_sweep`) into ``out_dir/validity_sweep`` and show its
         validity envelope in the index. Not recorded in the history (it is not a scenario verdict).
+    force : bool
+        Write into an ``out_dir`` that is not a night folder of the harness, keeping every file in it
+        (see :func:`check_night_outputs`).
     """
     scenarios = discover(scenario_dir)
     sweep_path = None
@@ -226,8 +259,10 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         if entry.get("golden") and not (folder / entry["golden"]).exists():
             raise InputError(folder / entry["golden"], "", f"golden series of {name!r} named in the baseline is missing")
     out_dir = Path(out_dir)
+    run_dirs = check_night_outputs(out_dir, history_path, scenarios, sweep=sweep, force=force)
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)
-    tasks = [{"path": str(path), "run_dir": str(out_dir / "runs" / scenario.name)} for path, scenario in scenarios]
+    tasks = [{"path": str(path), "run_dir": str(run_dirs[scenario.name]), "force": force}
+             for path, scenario in scenarios]
     with History(history_path) as history:
         night_id = history.begin_night(git_revision(), package_versions(),
                                        baseline=baseline_name if baseline else None,
