@@ -78,13 +78,13 @@ def _writer_dead(host, pid):
     return False
 
 
-def clean_stale(parent, name=None):
+def clean_stale(parent, name=None, what=_TEMP_KINDS):
     """Remove the harness's temporaries in ``parent`` whose writer is dead; restore a cut-off swap.
 
-    Only entries named by :func:`_temp_prefix` are considered, and only for destination ``name``
-    (every destination when None). A dead writer's ``.old`` (the previous run folder, renamed away
-    by the two-rename fallback of :func:`swap_folder`) is renamed back when its destination is
-    missing, else removed. Returns the names removed or restored.
+    Only entries named by :func:`_temp_prefix` are considered, only those of the kinds ``what``,
+    and only for destination ``name`` (every destination when None). A dead writer's ``.old`` (the
+    previous run folder, renamed away by the two-rename fallback of :func:`swap_folder`) is renamed
+    back when its destination is missing, else removed. Returns the names removed or restored.
     """
     parent = Path(parent)
     try:
@@ -96,7 +96,8 @@ def clean_stale(parent, name=None):
         done += _restore_legacy_old(parent, name)
     for entry in entries:
         parsed = _parse_temp(entry.name)
-        if parsed is None or (name is not None and parsed[0] != name) or not _writer_dead(*parsed[1:3]):
+        if (parsed is None or parsed[3] not in what or (name is not None and parsed[0] != name)
+                or not _writer_dead(*parsed[1:3])):
             continue
         dest = parent / parsed[0]
         path = Path(entry.path)
@@ -137,7 +138,7 @@ def atomic_path(path):
     path.parent.mkdir(parents=True, exist_ok=True)
     key = os.path.realpath(path.parent)
     if key not in _CLEANED_PARENTS:
-        clean_stale(path.parent)
+        clean_stale(path.parent, what=("tmp",))
         _CLEANED_PARENTS.add(key)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix(path.name), suffix=".tmp")
     os.close(fd)
@@ -309,7 +310,7 @@ def is_output(folder, kind):
     with run folders in it.
     """
     folder = Path(folder)
-    if not folder.is_dir() or folder.is_symlink():
+    if not folder.is_dir() or (kind == "run" and folder.is_symlink()):   # a link is not replaced
         return False
     data = _main_json(folder, kind)
     marker = data.get(MARKER_KEY) if data else None
