@@ -9,7 +9,7 @@ import importlib
 import importlib.util
 import sys
 
-from cosim.errors import InputError, TrimError
+from cosim.errors import InputError
 
 #: name -> one-line help. The module ``cosim.commands.<name>`` implements it.
 COMMANDS = {
@@ -49,6 +49,11 @@ def _available_commands():
     return found
 
 
+def _one_line(exc):
+    """The error's message on one line (a reason quoted from a library may span several)."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+
+
 def main(argv=None):
     """Entry point. Returns the process exit status (0 ok, 1 failed check, 2 bad input)."""
     argv = sys.argv[1:] if argv is None else argv
@@ -60,11 +65,8 @@ def main(argv=None):
         return 2
     try:
         return int(_command_module(args.command).main(args) or 0)
-    except InputError as exc:
-        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
-        return 2
-    except TrimError as exc:
-        print(f"TrimError: {exc}", file=sys.stderr)
+    except InputError as exc:          # TrimError included: the airframe cannot fly that input
+        print(f"{type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -109,9 +109,18 @@ def _jsbsim_plant(scenario):
 
 
 def _trim(plant, scenario):
+    """Trim at the scenario's initial condition; a failure names the scenario file and its keys."""
+    from cosim.errors import InputError, TrimError
+
     ini = scenario.initial
-    return plant.trim(mass_kg=ini.mass_kg, vtas_mps=ini.vtas_mps, altitude_m=ini.altitude_m,
-                      fpa_rad=ini.fpa_deg * RAD_PER_DEG)
+    try:
+        return plant.trim(mass_kg=ini.mass_kg, vtas_mps=ini.vtas_mps, altitude_m=ini.altitude_m,
+                          fpa_rad=ini.fpa_deg * RAD_PER_DEG)
+    except InputError as exc:          # TrimError, or a value the airframe refuses (its empty mass)
+        key = "initial" if isinstance(exc, TrimError) or not exc.key else f"initial.{exc.key}"
+        condition = (f"mass_kg = {ini.mass_kg:g}, vtas_mps = {ini.vtas_mps:g}, "
+                     f"altitude_m = {ini.altitude_m:g}, fpa_deg = {ini.fpa_deg:g}")
+        raise TrimError(f"cannot trim at {condition}: {exc.reason}", source=scenario.source, key=key) from None
 
 
 def _interactive():

@@ -161,8 +161,9 @@ def test_ctrl_c_keeps_finished_runs_readable(tmp_path):
 
 
 def test_runs_that_cannot_trim_are_recorded_and_not_repeated(tmp_path):
-    # 40 and 45 m/s are far below the 263 t airframe's stall speed: the trim fails (TrimError) in the
-    # worker, before any flight, which makes this the cheap way to crash real runs.
+    # 52 and 55 m/s are inside the loader's bounds (>= 50 m/s) and below the 263 t airframe's stall
+    # speed: the trim fails (TrimError) in the worker, before any flight, which makes this the cheap
+    # way to crash real runs.
     path = tmp_path / "slow.toml"
     path.write_text(textwrap.dedent(f"""
         scenario = "{BASE}"
@@ -170,7 +171,7 @@ def test_runs_that_cannot_trim_are_recorded_and_not_repeated(tmp_path):
         "scenario.duration_s" = {DURATION_S}
         "faults[0].start_s" = 1.0
         [parameters]
-        "initial.vtas_mps" = [40.0, 45.0]
+        "initial.vtas_mps" = [52.0, 55.0]
     """), encoding="utf-8")
     out = tmp_path / "out"
     command = [sys.executable, "-m", "cosim", "campaign", str(path), "--out", str(out), "--workers", "2",

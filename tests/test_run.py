@@ -199,8 +199,9 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path):
     refused = _cli(beyond, "--out", out)
     assert refused.returncode == 2, refused.stderr
     assert "faults[1].position_deg" in refused.stderr
-    # An initial condition the airframe cannot be trimmed at (35 m/s is far below the stall speed).
-    untrimmable = _cli(SCEN / "stab_runaway.toml", "--out", out, "--set", "initial.vtas_mps=35")
+    # An initial condition the airframe cannot be trimmed at (55 m/s: inside the loader's bounds,
+    # below the 263 t airframe's stall speed; the trim fails, measured).
+    untrimmable = _cli(SCEN / "stab_runaway.toml", "--out", out, "--set", "initial.vtas_mps=55")
     assert untrimmable.returncode == 2
     assert "TrimError" in untrimmable.stderr
     assert not out.exists()

@@ -116,7 +116,7 @@ def test_hash_depends_on_content_not_location(tmp_path):
 
 BAD_CASES = [
     # (replace this, with this, key, part of the reason)
-    ("duration_s = 20.0", "duration_s = -1.0", "scenario.duration_s", "must be > 0"),
+    ("duration_s = 20.0", "duration_s = -1.0", "scenario.duration_s", "must be in (0, 54000] s"),
     ("duration_s = 20.0", 'duration_s = "long"', "scenario.duration_s", "must be a number"),
     ("duration_s = 20.0", "duration_s = 20.001", "scenario.duration_s", "whole number of controller periods"),
     ('name = "t"\n', 'name = "t"\ncolour = "red"\n', "scenario.colour", "unknown key"),
@@ -125,7 +125,7 @@ BAD_CASES = [
     ("controller_rate_hz = 60", "controller_rate_hz = 60.0", "timing.controller_rate_hz", "must be an integer"),
     ('surface = "stabilizer"', 'surface = "rudder"', "faults[0].surface", "must be one of"),
     ('kind = "runaway"', 'kind = "explode"', "faults[0].kind", "must be one of"),
-    ("rate_deg_s = 1.0", "rate_deg_s = 0.0", "faults[0].rate_deg_s", "must be > 0"),
+    ("rate_deg_s = 1.0", "rate_deg_s = 0.0", "faults[0].rate_deg_s", "must be in [0.01, 100] deg/s"),
     ("rate_deg_s = 1.0\n", "", "faults[0].rate_deg_s", "required key is missing"),
     ("start_s = 5.0", "start_s = 25.0", "faults[0].start_s", "must be < scenario.duration_s"),
     ("start_s = 5.0", "start_s = 5.0\nend_s = 4.0", "faults[0].end_s", "must be after start_s"),
@@ -152,7 +152,7 @@ FAULT_CASES = [
     ('surface = "elevator"\nkind = "loss_of_effectiveness"\nstart_s = 1.0\neffectiveness = 0.0',
      "faults[1].effectiveness", "must be in (0, 1)"),
     ('surface = "elevator"\nkind = "hardover"\nstart_s = 1.0', "faults[1].stop", "required key is missing"),
-    ('kind = "airframe_damage"\nstart_s = 1.0\ndamage_fraction = 1.5', "faults[1].damage_fraction", "must be in (0, 1)"),
+    ('kind = "airframe_damage"\nstart_s = 1.0\ndamage_fraction = 1.5', "faults[1].damage_fraction", "must be in (0, 0.5]"),
     ('surface = "elevator"\nkind = "airframe_damage"\nstart_s = 1.0', "faults[1].surface", "not a parameter"),
     ('surface = "elevator"\nkind = "jam"\nstart_s = 1.0\nrate_deg_s = 2.0', "faults[1].rate_deg_s", "not a parameter"),
     # Two command faults on the stabilizer at once would fight over its command.
@@ -198,11 +198,11 @@ q_rad_s = 0.001
     assert s.turbulence.as_plant_dict() == {"kind": "milspec", "seed": 7, "severity": 3}
     assert s.noise.enabled and s.noise.seed == 3 and s.noise.vtas_mps == 0.0
     refused(tmp_path, BASE + "\n[actuators.rudder]\nlag_s = 0.1\n", "actuators.rudder", "unknown surface")
-    refused(tmp_path, BASE + "\n[actuators.elevator]\nlag_s = 0.0\n", "actuators.elevator.lag_s", "must be > 0")
+    refused(tmp_path, BASE + "\n[actuators.elevator]\nlag_s = 0.0\n", "actuators.elevator.lag_s", "must be in (0, 1] s")
     refused(tmp_path, BASE + "\n[actuators.elevator]\nmin_deg = 5.0\nmax_deg = 1.0\n",
             "actuators.elevator.max_deg", "must be > min_deg")
     refused(tmp_path, BASE + '\n[turbulence]\nkind = "milspec"\nseed = 1\n', "turbulence.wind_speed_mps", "exactly one of")
-    refused(tmp_path, BASE + "\n[noise]\ntheta_rad = -0.1\n", "noise.theta_rad", "must be >= 0")
+    refused(tmp_path, BASE + "\n[noise]\ntheta_rad = -0.1\n", "noise.theta_rad", "must be in [0, 0.1] rad")
 
 
 def test_engine_lag_is_a_scenario_setting(tmp_path):
@@ -210,7 +210,7 @@ def test_engine_lag_is_a_scenario_setting(tmp_path):
     s = load_scenario(write(tmp_path, BASE + "\n[engine]\nlag_s = 1.5\n"))
     assert s.engine_lag_s == 1.5 and s.as_dict()["engine_lag_s"] == 1.5
     assert load_scenario(write(tmp_path, BASE), {"engine.lag_s": 1.0}).engine_lag_s == 1.0
-    refused(tmp_path, BASE + "\n[engine]\nlag_s = 0.0\n", "engine.lag_s", "must be > 0")
+    refused(tmp_path, BASE + "\n[engine]\nlag_s = 0.0\n", "engine.lag_s", "must be in (0, 5] s")
     refused(tmp_path, BASE + "\n[engine]\nspool_s = 1.0\n", "engine.spool_s", "unknown key")
     refused(tmp_path, BASE + "\n[noise]\nalpha_rad = 0.1\n", "noise.alpha_rad", "unknown key")
 
@@ -225,8 +225,8 @@ def test_expected_failure_needs_a_reason(tmp_path):
 
 def test_controller_section(tmp_path):
     refused(tmp_path, BASE + '\n[controller]\ngains = "lucky"\n', "controller.gains", "must be one of")
-    refused(tmp_path, BASE + "\n[controller]\ndelta = 0.0\n", "controller.delta", "must be > 0")
-    refused(tmp_path, BASE + "\n[controller]\nrho = -1.0\n", "controller.rho", "must be >= 0")
+    refused(tmp_path, BASE + "\n[controller]\ndelta = 0.0\n", "controller.delta", "must be in [0.001, 10]")
+    refused(tmp_path, BASE + "\n[controller]\nrho = -1.0\n", "controller.rho", "must be in [0, 20]")
     refused(tmp_path, BASE + '\n[controller]\nartifact = "nope/design.json"\n', "controller.artifact",
             "no such design artifact")
     s = load_scenario(write(tmp_path, BASE + "\n[controller]\nrho = 0.0\n"))
@@ -259,12 +259,12 @@ def test_override_inside_a_list_item(tmp_path):
     # The validity sweep varies the first FPA step's amplitude this way.
     s = load_scenario(write(tmp_path, BASE), {"reference.fpa[0].fpa_deg": 1.5})
     assert s.reference.fpa[0] == FpaStep(2.0, 1.5)
-    refused(tmp_path, BASE, "reference.fpa[0].fpa_deg (override)", "must be within (-30, 30)",
+    refused(tmp_path, BASE, "reference.fpa[0].fpa_deg (override)", "must be in [-15, 15] deg",
             {"reference.fpa[0].fpa_deg": 45.0})
 
 
 OVERRIDE_CASES = [
-    ({"faults[0].rate_deg_s": -1.0}, "faults[0].rate_deg_s (override)", "must be > 0"),
+    ({"faults[0].rate_deg_s": -1.0}, "faults[0].rate_deg_s (override)", "must be in [0.01, 100]"),
     ({"faults[0].rate_deg_s": "fast"}, "faults[0].rate_deg_s (override)", "must be a number"),
     ({"initial.mass_kgs": 1.0}, "initial.mass_kgs (override)", "unknown key"),
     ({"faults[3].start_s": 1.0}, "faults[3].start_s (override)", "no faults[3] to override (the file has 1)"),

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -164,8 +163,8 @@ def load_campaign(path, overrides=None, validate=True):
         Extra fixed scenario overrides applied on top of the file's ``[overrides]`` (used by tests to
         shorten runs).
     validate : bool
-        Load the base scenario with the overrides at the corners of the parameter space, so a bad key
-        or an out-of-range value is refused before anything runs.
+        Load the base scenario with the overrides at the corners of the parameter space and at every
+        run's point, so a bad key or an out-of-range value is refused before anything runs.
 
     Raises
     ------
@@ -214,13 +213,10 @@ def load_campaign(path, overrides=None, validate=True):
 
     report = _parse_report(data.get("report", {}), parameters, fail)
 
-    if validate:
-        _validate_corners(source, scenario_path, fixed, parameters)
-    try:
-        campaign_hash = _base_hash(scenario_path, fixed)
-    except tomllib.TOMLDecodeError as exc:
-        fail("scenario", f"base scenario {scenario_path} is not valid TOML: {exc}")
     runs = _expand(parameters, sampler, n, seed)
+    if validate:
+        _validate_points(source, scenario_path, fixed, parameters, runs)
+    campaign_hash = _base_hash(source, scenario_path, fixed)
     return Campaign(source=source, name=name, description=str(description), scenario_path=scenario_path,
                     overrides=fixed, parameters=parameters, sampler=sampler, n=n, seed=seed,
                     keep_time_series=keep, report=report, campaign_hash=campaign_hash, runs=runs)
@@ -323,23 +319,28 @@ def _parse_report(table, parameters, fail):
     return {"x": x, "y": y, "metric": metric}
 
 
-def _validate_corners(source, scenario_path, fixed, parameters):
-    """Load the base scenario with the overrides at the corners of the space.
+def _validate_points(source, scenario_path, fixed, parameters, runs):
+    """Load the base scenario with the overrides at the corners of the space, then at every run.
 
-    First every parameter at its low end, then each parameter in turn at each of its extremes (the
-    others at their low ends), then all at their high ends. A bad key or value is re-raised naming the
-    campaign file and the parameter (or fixed override) the scenario's error names, else the trial.
+    The corners first (every parameter at its low end, each parameter in turn at each of its
+    extremes, all at their high ends), so a range that is bad at an end is named by that end even
+    where no sample falls on it; then every run's point, so no run that would be refused is flown.
+    A bad key or value is re-raised naming the campaign file and the parameter (or fixed override)
+    the scenario's error names, else the point.
     """
     from cosim.scenario import load_scenario
 
     low = {p.key: p.corners()[0] for p in parameters}
     trials = [low] + [dict(low, **{p.key: c}) for p in parameters for c in p.corners()[1:]]
     trials.append({p.key: p.corners()[-1] for p in parameters})
+    trials += [run.values for run in runs]
     for trial in trials:
         try:
             load_scenario(scenario_path, {**fixed, **trial})
         except ScenarioError as exc:
             key = exc.key.removesuffix(" (override)")
+            if not key:       # the base scenario file itself (unreadable, not TOML)
+                raise ScenarioError(source, "scenario", f"base scenario {exc.source}: {exc.reason}") from None
             if key in trial:
                 raise ScenarioError(source, f'parameters."{key}"', f"value {trial[key]!r}: {exc.reason}") from None
             if key in fixed:
@@ -347,10 +348,13 @@ def _validate_corners(source, scenario_path, fixed, parameters):
             raise ScenarioError(source, "parameters", f"at {trial}: {exc.key}: {exc.reason}") from None
 
 
-def _base_hash(scenario_path, fixed):
+def _base_hash(source, scenario_path, fixed):
     """What every run shares: the base scenario's content as parsed TOML (comments and layout do not
     count), the fixed overrides and the cosim version."""
-    raw = tomllib.loads(scenario_path.read_text(encoding="utf-8"))
+    try:
+        raw = read_toml(scenario_path, ScenarioError)
+    except ScenarioError as exc:
+        raise ScenarioError(source, "scenario", f"base scenario {exc.source}: {exc.reason}") from None
     return hash_object({"scenario": raw, "overrides": {k: _plain(v) for k, v in fixed.items()},
                         "cosim": __version__})
 

@@ -201,8 +201,10 @@ class JSBSimPlant:
             raise InputError("turbulence", "kind", f"must be one of {sorted(_TURBULENCE_TYPES)}, got {kind!r}")
         if ("wind_speed_mps" in turbulence) == ("severity" in turbulence):
             raise InputError("turbulence", "wind_speed_mps", "give exactly one of wind_speed_mps and severity")
-        if "severity" in turbulence and not 0 <= int(turbulence["severity"]) <= 7:
-            raise InputError("turbulence", "severity", "must be 0..7 (MIL-F-8785C probability of exceedance)")
+        # 1..7 as the scenario loader (cosim/scenario.py BOUNDS): JSBSim reads severity 0 as "use
+        # windspeed_at_20ft", which is the wind_speed_mps form (see _set_turbulence).
+        if "severity" in turbulence and not 1 <= int(turbulence["severity"]) <= 7:
+            raise InputError("turbulence", "severity", "must be 1..7 (MIL-F-8785C probability of exceedance)")
         if "wind_speed_mps" in turbulence and float(turbulence["wind_speed_mps"]) < 0.0:
             raise InputError("turbulence", "wind_speed_mps", "must be >= 0")
         return dict(turbulence)
