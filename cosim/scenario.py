@@ -101,7 +101,7 @@ BOUNDS = {
     "initial.mass_kg": Bound(178756.0, 396893.0, "kg", "B747-400 operating empty mass 394,100 lb to "
                              "maximum take-off mass 875,000 lb"),
     # 50 m/s (97 kt) is below a B747's stall speed at any mass, even with landing flaps (the clean
-    # airframe here does not trim below ~60 m/s at 263 t, measured); the mass-dependent stall is the
+    # airframe at 263 t does not trim at 52, 55 or 60 m/s, measured); the mass-dependent stall is the
     # trim's to find. 180 m/s is the harness monitor's vtas_max_mps (cosim/loop.py Monitor, ~350 kt
     # TAS, near the B747-400's VMO of 365 KCAS at low altitude): a run above it is stopped at once.
     "initial.vtas_mps": Bound(50.0, 180.0, "m/s", "below 50 m/s no B747 mass can fly; the run monitor "

@@ -147,3 +147,40 @@ def test_campaign_hash_follows_the_base_content_not_the_grid(tmp_path):
 def test_every_shipped_campaign_loads(path):
     c = load_campaign(path)
     assert c.runs and c.report["x"] in c.keys
+
+
+def test_every_point_is_validated_not_only_the_corners(tmp_path):
+    """50 Hz lies between the 30 and 60 Hz corners, both valid, and does not divide the 120 Hz plant
+    rate; the old corner check let it through to fly (and fail) in a worker."""
+    path = write_campaign(tmp_path, '[parameters]\n"timing.controller_rate_hz" = [30, 50, 60]\n')
+    with pytest.raises(ScenarioError) as info:
+        load_campaign(path)
+    assert info.value.key == 'parameters."timing.controller_rate_hz"' and "value 50" in info.value.reason
+    # Without validation the campaign still expands (the runner's own checks come later).
+    assert len(load_campaign(path, validate=False).runs) == 3
+
+
+def test_sampled_points_and_fixed_overrides_obey_the_scenario_bounds(tmp_path):
+    sampled = write_campaign(tmp_path, '[sampler]\nkind = "random"\nn = 4\nseed = 1\n'
+                                       '[parameters]\n"initial.mass_kg" = { min = 200000.0, max = 1e7 }\n')
+    with pytest.raises(ScenarioError) as info:
+        load_campaign(sampled)
+    assert info.value.key == 'parameters."initial.mass_kg"' and "maximum take-off mass" in info.value.reason
+    fixed = write_campaign(tmp_path, '[overrides]\n"engine.lag_s" = 1e300\n'
+                                     '[parameters]\n"faults[0].rate_deg_s" = [1.0]\n')
+    with pytest.raises(ScenarioError) as info:
+        load_campaign(fixed)
+    assert info.value.key == 'overrides."engine.lag_s"' and "14 CFR 33.73" in info.value.reason
+
+
+@pytest.mark.parametrize("content,reason", [(b"\x00\xff\xfe", "not a UTF-8 text file"), (b"[x", "not valid TOML")])
+def test_unreadable_base_scenario_names_the_campaign_key(tmp_path, content, reason):
+    base = tmp_path / "base.toml"
+    base.write_bytes(content)
+    path = tmp_path / "c.toml"
+    path.write_text(f'scenario = "{base}"\n[parameters]\n"faults[0].rate_deg_s" = [1.0]\n')
+    for validate in (True, False):     # refused by the point check, or by the base hash without it
+        with pytest.raises(ScenarioError) as info:
+            load_campaign(path, validate=validate)
+        assert info.value.source == str(path) and info.value.key == "scenario"
+        assert str(base) in info.value.reason and reason in info.value.reason

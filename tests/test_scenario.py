@@ -302,3 +302,146 @@ def test_schema_document_names_every_key():
         surface, _, rest = name.partition("_")
         per_surface = f"`{rest}`" if surface in ("elevator", "stabilizer") else None
         assert f"`{name}`" in doc or (per_surface and per_surface in doc), name
+
+
+# ----------------------------------------------------------------------------------------------
+# Names, physical bounds, memory
+
+
+@pytest.mark.parametrize("name", [".", "..", "../../../x", "a/b", "", " ", ".hidden", "a b", "x" * 101,
+                                  "run\n2", "/abs", "caf\u00e9"])
+def test_scenario_name_must_be_a_plain_name(tmp_path, name):
+    err = refused(tmp_path, BASE, "scenario.name (override)", "plain name", {"scenario.name": name})
+    assert "letters, digits, '_', '-' and '.'" in err.reason      # the message states the rule
+
+
+@pytest.mark.parametrize("name", ["t", "stab_runaway", "a.b-c_1", "1x", "-dash", "x" * 100])
+def test_plain_names_are_accepted(tmp_path, name):
+    assert load_scenario(write(tmp_path, BASE), {"scenario.name": name}).name == name
+
+
+#: A key to override per entry of BOUNDS, with the unit the README tables give; the rate-dependent
+#: lower bounds (lags, prefilter) and the integer rates are tested on their own below.
+BOUNDED_KEYS = {
+    "initial.mass_kg": "initial.mass_kg", "initial.vtas_mps": "initial.vtas_mps",
+    "initial.altitude_m": "initial.altitude_m", "initial.fpa_deg": "initial.fpa_deg",
+    "reference.fpa[0].fpa_deg": "reference.fpa.fpa_deg", "controller.rho": "controller.rho",
+    "controller.delta": "controller.delta", "reference.prefilter_tau_s": "reference.prefilter_tau_s",
+    "actuators.elevator.rate_limit_deg_s": "actuators.rate_limit_deg_s",
+    "actuators.stabilizer.lag_s": "actuators.lag_s", "actuators.elevator.min_deg": "actuators.travel_deg",
+    "engine.lag_s": "engine.lag_s", "faults[0].rate_deg_s": "faults.rate_deg_s",
+    "noise.q_rad_s": "noise.q_rad_s", "noise.vtas_mps": "noise.vtas_mps", "noise.theta_rad": "noise.theta_rad",
+    "scenario.duration_s": "scenario.duration_s",
+}
+
+
+@pytest.mark.parametrize("key", sorted(BOUNDED_KEYS))
+def test_each_bound_refuses_just_outside_with_its_reason(tmp_path, key):
+    from cosim.scenario import BOUNDS
+
+    bound = BOUNDS[BOUNDED_KEYS[key]]
+    path = write(tmp_path, BASE)
+    # 1e-6 relative: well outside float rounding of the bound, well inside any physical meaning.
+    for value, is_open in ((bound.low, bound.low_open), (bound.high, bound.high_open)):
+        step = 1e-6 * max(1.0, abs(value))
+        outside = value - step if value == bound.low else value + step
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(path, {key: outside})
+        assert info.value.key == f"{key} (override)" and bound.reason in info.value.reason, str(info.value)
+        # The end itself is inside (the top of the duration range also needs the memory for it).
+        if not is_open and not (key == "scenario.duration_s" and value == bound.high):
+            load_scenario(path, {key: value})
+
+
+def test_bounds_match_the_run_monitor(tmp_path):
+    """A run starting outside the monitor's envelope would be stopped at t = 0: the loader's bounds
+    on the initial condition are the monitor's limits (cosim/loop.py)."""
+    from cosim.loop import Monitor
+    from cosim.scenario import BOUNDS
+
+    monitor = Monitor()
+    assert BOUNDS["initial.vtas_mps"].high == monitor.vtas_max_mps and BOUNDS["initial.vtas_mps"].high_open
+    assert BOUNDS["initial.vtas_mps"].low > monitor.vtas_min_mps
+    assert BOUNDS["initial.altitude_m"].low == monitor.altitude_min_m and BOUNDS["initial.altitude_m"].low_open
+    ceiling = BOUNDS["initial.altitude_m"].high
+    assert load_scenario(write(tmp_path, BASE), {"initial.altitude_m": ceiling}).initial.altitude_m == ceiling
+
+
+def test_rates_are_bounded(tmp_path):
+    refused(tmp_path, BASE, "timing.plant_rate_hz (override)", "must be in [60, 1200] Hz",
+            {"timing.plant_rate_hz": 1, "timing.controller_rate_hz": 1})
+    refused(tmp_path, BASE, "timing.plant_rate_hz (override)", "must be in [60, 1200] Hz",
+            {"timing.plant_rate_hz": 1_000_000, "timing.controller_rate_hz": 1_000_000})
+    refused(tmp_path, BASE, "timing.controller_rate_hz (override)", "bandwidth",
+            {"timing.controller_rate_hz": 20})
+    s = load_scenario(write(tmp_path, BASE), {"timing.plant_rate_hz": 1200, "timing.controller_rate_hz": 25 * 2})
+    assert s.timing.plant_steps_per_control == 24
+
+
+def test_lag_lower_bound_is_half_a_plant_period(tmp_path):
+    # 0.003 s: below half of 1/120 s (0.00417 s), above half of 1/240 s (0.00208 s).
+    refused(tmp_path, BASE, "actuators.stabilizer.lag_s (override)", "half a plant period",
+            {"actuators.stabilizer.lag_s": 0.003})
+    refused(tmp_path, BASE, "engine.lag_s (override)", "half a plant period", {"engine.lag_s": 0.003})
+    s = load_scenario(write(tmp_path, BASE), {"timing.plant_rate_hz": 240, "actuators.stabilizer.lag_s": 0.003,
+                                              "engine.lag_s": 0.003})
+    assert s.actuator_overrides()["stabilizer"]["lag_s"] == 0.003 and s.engine_lag_s == 0.003
+
+
+def test_prefilter_tau_at_least_one_controller_period(tmp_path):
+    # BASE's controller runs at 60 Hz: 0.01 s is below its 0.0167 s period, 1/60 s is the period.
+    refused(tmp_path, BASE, "reference.prefilter_tau_s (override)", "one controller period",
+            {"reference.prefilter_tau_s": 0.01})
+    refused(tmp_path, BASE, "reference.prefilter_tau_s (override)", "one controller period",
+            {"reference.prefilter_tau_s": 1e-300})
+    assert load_scenario(write(tmp_path, BASE), {"reference.prefilter_tau_s": 1 / 60}).reference.prefilter_tau_s > 0
+
+
+def test_turbulence_severity_agrees_with_the_airframe(tmp_path):
+    """The loader and JSBSimPlant._check_turbulence accept the same severities, 1..7."""
+    from cosim.errors import InputError
+    from cosim.plants.jsbsim_plant import JSBSimPlant
+
+    text = BASE + '\n[turbulence]\nkind = "milspec"\nseed = 1\nseverity = 0\n'
+    refused(tmp_path, text, "turbulence.severity", "must be in [1, 7]")
+    for severity in (0, 8):
+        with pytest.raises(InputError):
+            JSBSimPlant._check_turbulence({"kind": "milspec", "severity": severity, "seed": 1})
+    for severity in (1, 7):
+        assert load_scenario(write(tmp_path, text.replace("severity = 0", f"severity = {severity}"))).turbulence
+        assert JSBSimPlant._check_turbulence({"kind": "milspec", "severity": severity, "seed": 1})
+
+
+def test_memory_estimate_follows_the_recorder_layout(tmp_path):
+    from cosim.scenario import estimate_run_bytes
+
+    path = write(tmp_path, BASE)
+    short, long = (estimate_run_bytes(load_scenario(path, {"scenario.duration_s": d})) for d in (20.0, 200.0))
+    # Linear in the run's length: 10x the duration is 10x the rows (+1 row each), to 0.1 %.
+    assert long / short == pytest.approx(10.0, rel=1e-3)
+    noisy = estimate_run_bytes(load_scenario(path, {"noise.q_rad_s": 0.001}))
+    assert noisy > short           # measured signals are recorded on their own when noisy
+    faster = estimate_run_bytes(load_scenario(path, {"timing.plant_rate_hz": 1200}))
+    assert faster > short          # the lock-step replay holds arrays per plant frame
+
+
+def test_run_larger_than_memory_is_refused(tmp_path):
+    from cosim.scenario import RUN_MEMORY_FRACTION, estimate_run_bytes, physical_memory_bytes
+
+    overrides = {"scenario.duration_s": 54000.0, "timing.plant_rate_hz": 1200, "timing.controller_rate_hz": 1200}
+    total = physical_memory_bytes()
+    text = BASE.replace("controller_rate_hz = 60", "controller_rate_hz = 120")
+    per_20_s = estimate_run_bytes(load_scenario(write(tmp_path, text), {**overrides, "scenario.duration_s": 20.0}))
+    if total is None or per_20_s * 54000 / 20 < RUN_MEMORY_FRACTION * total:
+        pytest.skip("this machine has the memory for 15 h at 1200 Hz")
+    refused(tmp_path, text, "scenario.duration_s (override)", "GiB", overrides)
+
+
+def test_design_artifact_must_be_a_readable_design(tmp_path):
+    artifact = tmp_path / "design.json"
+    text = BASE + f'\n[controller]\nartifact = "{artifact}"\n'
+    for content, reason in ((b"\x00\x01\xff", "not a UTF-8 text file"), (b"{", "not valid JSON"),
+                            (b"[]", "not a JSON object"), (b"{}", "no 'A' matrix")):
+        artifact.write_bytes(content)
+        err = refused(tmp_path, text, "controller.artifact", reason)
+        assert str(artifact) in err.reason
