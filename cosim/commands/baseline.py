@@ -4,6 +4,8 @@ Promotes a complete night's results (metrics and golden time series) to the base
 and why in the history.
 """
 
+import sys
+
 
 def add_arguments(parser):
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -17,9 +19,15 @@ def add_arguments(parser):
 
 def main(args):
     from cosim.nightly.baseline import accept
+    from cosim.nightly.history import HistoryError, check_history
 
-    result = accept(args.night_dir, name=args.name, reason=args.reason, history_path=args.history,
-                    root=args.baseline_root)
+    check_history(args.history)   # before the baseline folder is written: a damaged history is bad input
+    try:
+        result = accept(args.night_dir, name=args.name, reason=args.reason, history_path=args.history,
+                        root=args.baseline_root)
+    except HistoryError as exc:   # the file failed after its check, once the baseline was written
+        print(f"baseline {args.name!r} written, but the history could not record it: {exc}", file=sys.stderr)
+        return 1
     print(f"baseline {args.name!r} accepted {result['accepted_at']} in {result['folder']}: "
           f"{len(result['promoted'])} scenarios promoted" +
           (f"; not promoted (did not fly to the end, or expected to fail; an earlier entry is kept): "

@@ -5,8 +5,14 @@ judged, and the night is marked ``complete`` only after every scenario has been 
 raised or was interrupted is marked ``partial``; one whose process was killed outright is left
 ``running`` and marked ``partial`` by the next night that opens the history. Trends read complete
 nights only, so half a night is never mixed in as a whole one.
+
+An existing history file is checked before anything opens it for writing (:func:`check_history`): a
+file that is not SQLite, is damaged or lacks the tables and columns above is refused as bad input and
+left exactly as it was. A failure of the file met later, while a night writes to it, is raised as
+:class:`HistoryError`, so the night can keep its results and say that its history failed.
 """
 
+import functools
 import json
 import math
 import os
@@ -14,6 +20,8 @@ import socket
 import sqlite3
 from datetime import datetime, timezone
 from pathlib import Path
+
+from cosim.errors import InputError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS nights (
@@ -63,6 +71,123 @@ CREATE TABLE IF NOT EXISTS baselines (
 """
 
 
+class HistoryError(RuntimeError):
+    """The history file failed while being read or written after its check (a page damaged since,
+    a full disk, a folder no longer writable). The message names the file and SQLite's reason."""
+
+
+def _expected_columns():
+    """``{table: [column, ...]}`` of :data:`SCHEMA`, read from SQLite itself (in memory)."""
+    db = sqlite3.connect(":memory:")
+    try:
+        db.executescript(SCHEMA)
+        return _columns(db)
+    finally:
+        db.close()
+
+
+def _columns(db):
+    tables = [row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'"
+                                           " AND name NOT LIKE 'sqlite_%' ORDER BY name")]
+    return {table: [row[1] for row in db.execute(f'PRAGMA table_info("{table}")')] for table in tables}
+
+
+def _first_problem(db):
+    """None when ``PRAGMA integrity_check`` finds the file sound, else its first finding and how many."""
+    # integrity_check (not quick_check) also matches every index against its table; a history holds a
+    # few thousand rows a year, which it checks in milliseconds.
+    found = [row[0] for row in db.execute("PRAGMA integrity_check")]
+    if found == ["ok"]:
+        return None
+    first = " ".join(found[0].split())   # a finding can span lines; the refusal is one line
+    return first if len(found) == 1 else f"{first} (and {len(found) - 1} more findings)"
+
+
+def _schema_problem(found):
+    """None when the tables ``found`` are a cosim history (or there are none yet), else why not."""
+    if not found:
+        return None   # an empty SQLite file: the history's tables are created in it
+    expected = _expected_columns()
+    absent = sorted(set(expected) - set(found))
+    if absent:
+        return (f"not a cosim history: it has tables {', '.join(sorted(found))} but lacks "
+                f"{', '.join(absent)}")
+    for table, columns in expected.items():
+        missing = [c for c in columns if c not in found[table]]
+        if missing:
+            return f"table {table} lacks columns {', '.join(missing)}: not the schema this cosim writes"
+    return None
+
+
+def _truncation(path):
+    """Why ``path`` is shorter than its SQLite header says, or None (also for a non-SQLite header)."""
+    with open(path, "rb") as fh:
+        header = fh.read(100)
+    if len(header) < 100 or not header.startswith(b"SQLite format 3\x00"):
+        return None
+    page_size = int.from_bytes(header[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size   # 1 is how the header spells 65536
+    pages = int.from_bytes(header[28:32], "big")
+    size = path.stat().st_size
+    if pages and size < pages * page_size:
+        return f"truncated: {size} bytes, its header says {pages} pages of {page_size} bytes"
+    return None
+
+
+def check_history(path):
+    """Refuse a history file that cosim cannot use, before anything writes to it.
+
+    A missing file is fine (it is created at the first night). An existing one is opened read-only
+    (nothing is created or changed beside it, not even a journal) and must be a SQLite database that
+    passes ``PRAGMA integrity_check`` and holds the tables and columns of :data:`SCHEMA` (or no table
+    at all).
+
+    Raises
+    ------
+    InputError
+        Naming the file and the reason: not SQLite, damaged (SQLite's first finding), another
+        program's database, or an older or foreign schema.
+    """
+    path = Path(path)
+    if not path.exists():
+        return
+    if not path.is_file():
+        raise InputError(path, "", "the history is not a regular file")
+    truncated = _truncation(path)
+    if truncated is not None:
+        raise InputError(path, "", f"damaged SQLite file, {truncated}; the file was left as it is")
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30)
+    except sqlite3.Error as exc:
+        raise InputError(path, "", f"cannot open the history read-only: {exc}") from None
+    try:
+        problem = _first_problem(db)
+        if problem is None:
+            problem = _schema_problem(_columns(db))
+        else:
+            problem = f"damaged SQLite file: {problem}"
+    except sqlite3.DatabaseError as exc:
+        if getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_NOTADB:
+            problem = "not a SQLite database (its header is not SQLite's)"
+        else:
+            problem = f"damaged SQLite file: {exc}"
+    finally:
+        db.close()
+    if problem is not None:
+        raise InputError(path, "", f"{problem}; the file was left as it is")
+
+
+def _guarded(method):
+    """Turn a SQLite failure inside a :class:`History` method into a :class:`HistoryError`."""
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.Error as exc:
+            raise HistoryError(f"{self.path}: {type(exc).__name__}: {exc}") from None
+    return call
+
+
 def utc_now():
     """The current UTC time as an ISO-8601 string with seconds."""
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -100,16 +225,24 @@ def _pid_alive(pid):
 
 
 class History:
-    """The nightly history store (a SQLite file); use as ``with History(path) as h:``."""
+    """The nightly history store (a SQLite file); use as ``with History(path) as h:``.
+
+    Opening checks the file first (:func:`check_history`: InputError, the file untouched); a SQLite
+    failure in any method afterwards is raised as :class:`HistoryError`.
+    """
 
     def __init__(self, path):
         self.path = Path(path)
+        check_history(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.db = sqlite3.connect(self.path, timeout=30)
-        self.db.row_factory = sqlite3.Row
-        self.db.execute("PRAGMA foreign_keys = ON")
-        self.db.executescript(SCHEMA)
-        self.db.commit()
+        try:
+            self.db = sqlite3.connect(self.path, timeout=30)
+            self.db.row_factory = sqlite3.Row
+            self.db.execute("PRAGMA foreign_keys = ON")
+            self.db.executescript(SCHEMA)
+            self.db.commit()
+        except sqlite3.Error as exc:
+            raise HistoryError(f"{self.path}: {type(exc).__name__}: {exc}") from None
 
     def __enter__(self):
         return self
@@ -121,6 +254,7 @@ class History:
         self.db.close()
 
     # -- nights -----------------------------------------------------------------------------
+    @_guarded
     def mark_abandoned(self):
         """Mark ``running`` nights whose process is gone (killed) as partial; returns their ids."""
         host = socket.gethostname()
@@ -132,6 +266,7 @@ class History:
         self.db.commit()
         return stale
 
+    @_guarded
     def begin_night(self, git_revision, packages, baseline=None, scenario_dir=None, out_dir=None):
         """Open a night (state ``running``) and return its id."""
         self.mark_abandoned()
@@ -145,6 +280,7 @@ class History:
         self.db.commit()
         return cur.lastrowid
 
+    @_guarded
     def finish_night(self, night_id, state="complete", note=None):
         """Close a night as ``complete`` or ``partial``."""
         if state not in ("complete", "partial"):
@@ -153,6 +289,7 @@ class History:
                         (state, utc_now(), note, night_id))
         self.db.commit()
 
+    @_guarded
     def night(self, night_id):
         """One night as a dict (packages decoded), or None."""
         row = self.db.execute("SELECT * FROM nights WHERE id = ?", (night_id,)).fetchone()
@@ -162,6 +299,7 @@ class History:
         night["packages"] = json.loads(night["packages"] or "{}")
         return night
 
+    @_guarded
     def nights(self, state=None):
         """All nights in start order, optionally only those in ``state``."""
         query, args = "SELECT id FROM nights", ()
@@ -169,6 +307,7 @@ class History:
             query, args = query + " WHERE state = ?", (state,)
         return [self.night(row["id"]) for row in self.db.execute(query + " ORDER BY id", args)]
 
+    @_guarded
     def previous_complete_night(self, night_id):
         """The last complete night before ``night_id``, or None."""
         row = self.db.execute("SELECT id FROM nights WHERE state = 'complete' AND id < ? ORDER BY id DESC LIMIT 1",
@@ -176,6 +315,7 @@ class History:
         return None if row is None else self.night(row["id"])
 
     # -- results ----------------------------------------------------------------------------
+    @_guarded
     def add_result(self, night_id, name, scenario_hash, status, run_status, reasons, metrics, run_dir):
         """Record one scenario's verdict and every metric for a night (committed at once)."""
         cur = self.db.execute(
@@ -189,6 +329,7 @@ class History:
         self.db.commit()
         return cur.lastrowid
 
+    @_guarded
     def results(self, night_id):
         """The recorded rows of one night, as dicts with decoded reasons and metrics."""
         out = []
@@ -199,6 +340,7 @@ class History:
             out.append(item)
         return out
 
+    @_guarded
     def trends(self):
         """Every metric value of every complete night: list of dicts
         ``{night_id, date, started_at, name, metric, value}`` in night order."""
@@ -209,6 +351,7 @@ class History:
         return [dict(row) for row in rows]
 
     # -- baselines --------------------------------------------------------------------------
+    @_guarded
     def record_baseline(self, name, reason, source_dir, source_night_id, git_revision, path, scenarios):
         """Record that a night's results were promoted to baseline ``name`` (when and why)."""
         accepted = utc_now()
@@ -220,6 +363,7 @@ class History:
         self.db.commit()
         return accepted
 
+    @_guarded
     def baselines(self, name=None):
         """Baseline acceptances, oldest first, optionally for one name."""
         query, args = "SELECT * FROM baselines", ()

@@ -5,6 +5,11 @@ baseline, open the night in the history, fly the scenarios on spawned workers (`
 judge and record each as it finishes, close the night as complete, then write ``summary.json`` and
 ``index.html``. An exception or Ctrl-C midway closes the night as partial (its rows stay, marked), and
 the summary and index written then say so.
+
+The history file is checked before anything is written (a damaged one is bad input, left untouched).
+If it fails later, while the night writes to it, the night goes on without it: every scenario is still
+flown and judged, the run folders, ``summary.json`` and ``index.html`` are written, the summary's
+``history_error`` says what failed, and the night counts as partial (exit status 1).
 """
 
 import json
@@ -19,7 +24,7 @@ import pandas as pd
 from cosim.errors import InputError
 from cosim.nightly import baseline as baseline_store
 from cosim.nightly.coverage import fault_coverage, find_design
-from cosim.nightly.history import History
+from cosim.nightly.history import History, HistoryError, check_history, utc_now
 from cosim.nightly.judge import PASSING, judge
 from cosim.outputs import write_json_atomic
 from cosim.provenance import git_revision, package_versions
@@ -153,21 +158,64 @@ def changes_since(previous, previous_results, night, entries):
     }
 
 
-def _write_outputs(out_dir, history, night_id, entries, changes, sweep=None):
+class _NightHistory:
+    """The night's calls on its history. The first :class:`HistoryError` is kept (``error``) and
+    printed once; later calls return their default instead, so a history that fails midway costs the
+    history, not the night's results. The night is then partial, in the summary and (when the file
+    still takes the update) in the history."""
+
+    def __init__(self, history, night_id, log):
+        self.history, self.night_id, self.log = history, night_id, log
+        self.error = None
+        self._night = history.night(night_id)   # the night as opened, for when the file fails later
+
+    def call(self, method, *args, default=None):
+        if self.error is None:
+            try:
+                return getattr(self.history, method)(*args)
+            except HistoryError as exc:
+                self.error = str(exc)
+                print(f"history failed; the night goes on without it: {exc}", file=self.log, flush=True)
+        return default
+
+    def finish(self, state, note=None):
+        """Close the night as ``state``, or as partial naming the history's failure."""
+        if self.error is not None:
+            state, note = "partial", "; ".join(filter(None, [f"history failed: {self.error}", note]))
+        self._night.update(state=state, note=note, finished_at=utc_now())
+        try:
+            self.history.finish_night(self.night_id, state, note=note)
+        except HistoryError:
+            pass   # the failure is already recorded in self.error and the summary
+
+    def night(self):
+        """The night as a dict: read back from the history, or as known here once it failed."""
+        if self.error is None:
+            night = self.call("night", self.night_id)
+            if night is not None:
+                return night
+        if self._night["state"] != "partial":   # it failed after closing: the night is partial now
+            self.finish(self._night["state"], self._night.get("note"))
+        return dict(self._night)
+
+
+def _write_outputs(out_dir, store, entries, changes, sweep=None):
     from cosim.report.nightly_index import write_index
 
-    night = history.night(night_id)
+    trends, baselines = store.call("trends", default=[]), store.call("baselines", default=[])
+    night = store.night()
     failing = [e for e in entries if e["status"] not in PASSING]
     summary = {
         "night": night,
         "exit_status": 1 if failing or night["state"] != "complete" else 0,
+        "history_error": store.error,
         "counts": dict(Counter(e["status"] for e in entries)),
         "changes": changes,
         "scenarios": sorted(entries, key=lambda e: e["name"]),
         "validity_sweep": sweep,
     }
     write_json_atomic(Path(out_dir) / "summary.json", _json_safe(summary))
-    write_index(Path(out_dir) / "index.html", summary, history.trends(), history.baselines())
+    write_index(Path(out_dir) / "index.html", summary, trends, baselines)
     return summary
 
 
@@ -225,13 +273,18 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
     for name, entry in (baseline or {}).get("scenarios", {}).items():   # a broken baseline is bad input
         if entry.get("golden") and not (folder / entry["golden"]).exists():
             raise InputError(folder / entry["golden"], "", f"golden series of {name!r} named in the baseline is missing")
+    check_history(history_path)   # a damaged history is bad input: refused before anything is written
     out_dir = Path(out_dir)
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)
     tasks = [{"path": str(path), "run_dir": str(out_dir / "runs" / scenario.name)} for path, scenario in scenarios]
     with History(history_path) as history:
-        night_id = history.begin_night(git_revision(), package_versions(),
-                                       baseline=baseline_name if baseline else None,
-                                       scenario_dir=Path(scenario_dir).resolve(), out_dir=out_dir.resolve())
+        try:
+            night_id = history.begin_night(git_revision(), package_versions(),
+                                           baseline=baseline_name if baseline else None,
+                                           scenario_dir=Path(scenario_dir).resolve(), out_dir=out_dir.resolve())
+            store = _NightHistory(history, night_id, log)
+        except HistoryError as exc:   # failed since the check, before anything was flown
+            raise InputError(history_path, "", f"the history cannot be written: {exc}") from None
         entries = []
         try:
             from cosim.parallel import map_tasks
@@ -240,25 +293,25 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
                 path, scenario = scenarios[outcome.index]
                 entry = _entry(path, scenario, {"ok": outcome.ok, "value": outcome.value, "error": outcome.error},
                                baseline, out_dir)
-                history.add_result(night_id, entry["name"], entry["scenario_hash"], entry["status"],
-                                   entry["run_status"], entry["reasons"], entry["metrics"],
-                                   None if entry["run_dir"] is None else out_dir / entry["run_dir"])
+                store.call("add_result", night_id, entry["name"], entry["scenario_hash"], entry["status"],
+                           entry["run_status"], entry["reasons"], entry["metrics"],
+                           None if entry["run_dir"] is None else out_dir / entry["run_dir"])
                 entries.append(entry)
                 print(f"[{len(entries)}/{len(tasks)}] {entry['name']}: {entry['status']}"
                       + (f" ({entry['reasons'][0]})" if entry["reasons"] else ""), file=log, flush=True)
         except BaseException as exc:
-            history.finish_night(night_id, "partial", note=f"interrupted after {len(entries)} of {len(tasks)} "
-                                                           f"scenarios: {type(exc).__name__}: {exc}")
+            store.finish("partial", note=f"interrupted after {len(entries)} of {len(tasks)} "
+                                         f"scenarios: {type(exc).__name__}: {exc}")
             try:
-                _write_outputs(out_dir, history, night_id, entries, {"previous": None})
+                _write_outputs(out_dir, store, entries, {"previous": None})
             except Exception as write_exc:  # the interruption is the news; a report failure must not mask it
                 print(f"could not write the partial night's summary: {write_exc}", file=log)
             raise
-        history.finish_night(night_id, "complete")
-        previous = history.previous_complete_night(night_id)
-        changes = changes_since(previous, history.results(previous["id"]) if previous else [],
-                                history.night(night_id), entries)
-        summary = _write_outputs(out_dir, history, night_id, entries, changes)
+        store.finish("complete")
+        previous = store.call("previous_complete_night", night_id)
+        changes = changes_since(previous, store.call("results", previous["id"], default=[]) if previous else [],
+                                store.night(), entries)
+        summary = _write_outputs(out_dir, store, entries, changes)
         if sweep is None:
             return summary
         from cosim.validity import run_sweep
@@ -267,4 +320,4 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         print(f"validity sweep of {sweep['scenario']} over {sweep['key']}", file=log, flush=True)
         sweep_result = run_sweep(sweep_path, sweep["key"], sweep["amplitudes"], out_dir / "validity_sweep",
                                  bound_deg=sweep["bound_deg"], workers=workers)
-        return _write_outputs(out_dir, history, night_id, entries, changes, sweep_result)
+        return _write_outputs(out_dir, store, entries, changes, sweep_result)
