@@ -7,6 +7,10 @@ task goes on undisturbed. An exception raised by the function is reported the sa
 instead of being raised. Nothing here imports jsbsim; the function builds whatever it needs in the
 worker (an ``FGFDMExec`` cannot be pickled).
 
+Workers die with the process that started them, however it ends (even ``kill -9``): each asks the
+kernel for SIGKILL when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``), or, where that is not
+available or would fire too early, watches its parent pid from a thread (see :func:`_die_with_parent`).
+
 Example
 -------
 >>> for outcome in map_tasks(square, [1, 2, 3], workers=2):   # doctest: +SKIP
@@ -16,10 +20,13 @@ Example
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import multiprocessing
 import os
 import signal
 import socket
+import sys
+import threading
 import time
 import traceback
 from concurrent.futures.process import BrokenProcessPool
@@ -77,7 +84,51 @@ def _call(fn, task):
         return False, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
 
 
-def _worker_setup(initializer, initargs):
+#: How often a worker without PR_SET_PDEATHSIG checks that its parent lives, s: the longest an orphan
+#: runs on (a getppid call costs well under a microsecond, so polling is free at this rate).
+PARENT_POLL_S = 0.5
+
+_PR_SET_PDEATHSIG = 1   # from <linux/prctl.h>
+
+
+def _set_pdeathsig():
+    """Ask the kernel to SIGKILL this process when its parent dies; True when it took (Linux only)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid):
+    while os.getppid() == parent_pid:
+        time.sleep(PARENT_POLL_S)
+    os.kill(os.getpid(), signal.SIGKILL)   # like PDEATHSIG: no cleanup, no further writes
+
+
+def _die_with_parent(parent_pid, use_pdeathsig):
+    """Make this worker end when ``parent_pid`` (the process that started it) ends.
+
+    PR_SET_PDEATHSIG fires when the *thread* that started the child exits, not the process. A
+    spawn-context ``ProcessPoolExecutor`` (Python 3.11) starts its process in the thread that calls
+    ``submit`` (our :class:`_Slot`), never in its manager thread (that spawns only to replace a worker
+    retired by ``max_tasks_per_child``, which is not used here). The parent's main thread ends only
+    with the process, so a worker started from it uses PDEATHSIG; one started from another thread,
+    which may end while the pool lives on, polls its parent pid instead (as where prctl is missing).
+    The parent may also have died before either was in place: then the parent pid is already another
+    (the process this one was reparented to), and the worker ends at once.
+    """
+    if not (use_pdeathsig and _set_pdeathsig()):
+        threading.Thread(target=_watch_parent, args=(parent_pid,), name="cosim-parent-watch",
+                         daemon=True).start()
+    if os.getppid() != parent_pid:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _worker_setup(parent_pid, use_pdeathsig, initializer, initargs):
+    _die_with_parent(parent_pid, use_pdeathsig)
     # Ctrl-C is handled by the parent, which stops its workers; a worker that also received the
     # terminal's SIGINT would print a second traceback and could die before the parent decides.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -101,9 +152,11 @@ class _Slot:
     """One worker process and the task it is running."""
 
     def __init__(self, context, initializer, initargs):
+        # The process starts in this thread, at the submit below (see ``_die_with_parent``).
+        from_main_thread = threading.current_thread() is threading.main_thread()
         self.executor = cf.ProcessPoolExecutor(max_workers=1, mp_context=context,
                                                initializer=_worker_setup,
-                                               initargs=(initializer, initargs))
+                                               initargs=(os.getpid(), from_main_thread, initializer, initargs))
         # Start the process now; its pid lets a loss name the worker (see ``wait_ready``).
         self._pid_future = self.executor.submit(os.getpid)
         self.pid = None

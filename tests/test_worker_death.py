@@ -1,0 +1,186 @@
+"""Worker processes die with the process that started them, even when it is killed with SIGKILL.
+
+A real ``python -m cosim nightly`` and ``campaign`` are started with two workers on two shipped
+scenarios shortened to 20 s; once both workers are flying, the parent gets ``kill -9``, and every
+process it had started must be gone within :data:`GONE_WITHIN_S`. Budget: a few seconds per command
+(the parents die long before their flights end).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from cosim import PROJECT_ROOT
+from cosim.parallel import PARENT_POLL_S, WorkerPool
+from shortened import copy_shortened
+
+pytestmark = pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the workers through /proc")
+
+#: The kernel sends PDEATHSIG's SIGKILL as the parent exits, and a ~215 MB worker is torn down in well
+#: under a second even on this loaded 2-core machine; 5 s is that with a wide margin. A worker that
+#: does not die flies on to the end of its 20 s flight and writes its folder: far longer than this.
+GONE_WITHIN_S = 5.0
+
+#: How long the workers may take to start, import the flight code and begin flying (~1-3 s when the
+#: machine is idle; other test suites share its two cores).
+START_WITHIN_S = 120.0
+
+
+def _stat(pid):
+    """(parent pid, state, start time in clock ticks) of ``pid``, or None when it has gone."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return int(fields[1]), fields[0], int(fields[19])   # stat fields 4, 3 and 22
+
+
+def _children(pid):
+    """``{child pid: start time}`` of the live children of ``pid``."""
+    found = {}
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            stat = _stat(int(name))
+            if stat is not None and stat[0] == pid and stat[1] != "Z":
+                found[int(name)] = stat[2]
+    return found
+
+
+def _alive(pid, start_time):
+    """True while the very process (same start time: not a reused pid) runs; a zombie has ended."""
+    stat = _stat(pid)
+    return stat is not None and stat[2] == start_time and stat[1] != "Z"
+
+
+def _cmdline(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read()
+    except OSError:
+        return b""
+
+
+def _flying_workers(pid):
+    """The children of ``pid`` that are spawned workers with the JSBSim library loaded."""
+    flying = []
+    for child in _children(pid):
+        cmdline = _cmdline(child)
+        try:
+            with open(f"/proc/{child}/maps", encoding="ascii", errors="replace") as fh:
+                maps = fh.read()
+        except OSError:
+            continue
+        if b"multiprocessing.spawn" in cmdline and "jsbsim" in maps.lower():
+            flying.append(child)
+    return flying
+
+
+def _kill_parent_and_watch(cmd, workers=2, cwd=PROJECT_ROOT):
+    """Start ``cmd``, wait until ``workers`` of its workers fly, kill -9 it; return the processes it had
+    started that still run ``GONE_WITHIN_S`` later (killing those, so a failure leaves nothing behind)."""
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + START_WITHIN_S
+        while len(_flying_workers(proc.pid)) < workers:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "the workers did not start flying"
+            time.sleep(0.1)
+        started = _children(proc.pid)   # the workers and multiprocessing's resource tracker
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    deadline = time.monotonic() + GONE_WITHIN_S
+    while time.monotonic() < deadline and any(_alive(p, t) for p, t in started.items()):
+        time.sleep(0.05)
+    survivors = [p for p, t in started.items() if _alive(p, t)]
+    for pid in survivors:
+        os.kill(pid, signal.SIGKILL)
+    return started, survivors
+
+
+@pytest.fixture(scope="module")
+def scenarios(tmp_path_factory):
+    return copy_shortened(["nominal", "stab_runaway"], tmp_path_factory.mktemp("worker_death"), 20.0)
+
+
+def test_nightly_workers_die_with_a_killed_night(scenarios, tmp_path):
+    cmd = [sys.executable, "-m", "cosim", "nightly", str(scenarios), "--out", str(tmp_path / "night"),
+           "--history", str(tmp_path / "history.sqlite"), "--workers", "2"]
+    started, survivors = _kill_parent_and_watch(cmd)
+    assert len(started) >= 2
+    assert survivors == [], f"still running {GONE_WITHIN_S} s after the night was killed: {survivors}"
+    assert not list((tmp_path / "night" / "runs").glob("*/metrics.json"))   # no flight finished after
+
+
+def test_campaign_workers_die_with_a_killed_campaign(scenarios, tmp_path):
+    campaign = tmp_path / "short.toml"
+    campaign.write_text(f'name = "short"\ndescription = "two runs, to be killed"\n'
+                        f'scenario = "{scenarios / "stab_runaway.toml"}"\nkeep_time_series = false\n\n'
+                        '[parameters]\n"controller.delta" = [0.2, 0.25]\n', encoding="utf-8")
+    cmd = [sys.executable, "-m", "cosim", "campaign", str(campaign), "--out", str(tmp_path / "camp"),
+           "--workers", "2", "--no-progress"]
+    started, survivors = _kill_parent_and_watch(cmd)
+    assert len(started) >= 2
+    assert survivors == [], f"still running {GONE_WITHIN_S} s after the campaign was killed: {survivors}"
+
+
+#: A parent that starts its pool from a helper thread (which then ends), runs two long tasks and waits.
+HELPER_THREAD_PARENT = """
+import threading, time
+from cosim.parallel import WorkerPool
+made = []
+maker = threading.Thread(target=lambda: made.append(WorkerPool(2)))
+maker.start(); maker.join()
+for outcome in made[0].map(time.sleep, [600, 600]):
+    pass
+"""
+
+
+def test_workers_started_from_a_helper_thread_die_with_their_parent():
+    """PDEATHSIG would fire when the helper thread ends, so these workers watch their parent's pid:
+    they must outlive the thread, and still die within the poll interval of the parent's death."""
+    proc = subprocess.Popen([sys.executable, "-c", HELPER_THREAD_PARENT], cwd=PROJECT_ROOT,
+                            env=dict(os.environ, PYTHONPATH=str(PROJECT_ROOT)))
+    try:
+        deadline = time.monotonic() + START_WITHIN_S
+        while len([c for c in _children(proc.pid) if b"spawn_main" in _cmdline(c)]) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        time.sleep(2.0)   # the helper thread ended long ago; PDEATHSIG would have killed them by now
+        started = _children(proc.pid)
+        workers = {p: t for p, t in started.items() if b"spawn_main" in _cmdline(p)}
+        assert len(workers) == 2 and all(_alive(p, t) for p, t in workers.items())
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    # The poll interval plus the same teardown margin as above.
+    deadline = time.monotonic() + PARENT_POLL_S + GONE_WITHIN_S
+    while time.monotonic() < deadline and any(_alive(p, t) for p, t in started.items()):
+        time.sleep(0.05)
+    survivors = [p for p, t in started.items() if _alive(p, t)]
+    for pid in survivors:
+        os.kill(pid, signal.SIGKILL)
+    assert survivors == []
+
+
+def test_a_pool_made_in_a_thread_that_ended_still_runs_its_tasks():
+    """In process: the workers of a pool built in a finished helper thread are alive and answer."""
+    made = []
+    maker = threading.Thread(target=lambda: made.append(WorkerPool(1)))
+    maker.start()
+    maker.join()
+    time.sleep(1.0)   # PDEATHSIG, had it been set, would have fired at the thread's end
+    outcomes = list(made[0].map(abs, [-3, -4]))
+    assert sorted(o.value for o in outcomes) == [3, 4] and not any(o.lost_worker for o in outcomes)
