@@ -133,32 +133,39 @@ def test_campaign_workers_die_with_a_killed_campaign(scenarios, tmp_path):
     assert survivors == [], f"still running {GONE_WITHIN_S} s after the campaign was killed: {survivors}"
 
 
-#: A parent that starts its pool from a helper thread (which then ends), runs two long tasks and waits.
+#: A parent that starts its pool from a helper thread (which ends once the workers are up), prints
+#: the workers' pids, runs two long tasks on them and waits.
 HELPER_THREAD_PARENT = """
 import threading, time
 from cosim.parallel import WorkerPool
 made = []
-maker = threading.Thread(target=lambda: made.append(WorkerPool(2)))
+def make():
+    pool = WorkerPool(2)
+    for slot in pool._slots:
+        slot.wait_ready()   # the workers' start-up is done while this thread still runs
+    made.append(pool)
+maker = threading.Thread(target=make)
 maker.start(); maker.join()
+print(" ".join(str(slot.pid) for slot in made[0]._slots), flush=True)
 for outcome in made[0].map(time.sleep, [600, 600]):
     pass
 """
 
 
 def test_workers_started_from_a_helper_thread_die_with_their_parent():
-    """PDEATHSIG would fire when the helper thread ends, so these workers watch their parent's pid:
-    they must outlive the thread, and still die within the poll interval of the parent's death."""
+    """PDEATHSIG would fire when the helper thread that started them ends (it waits until they are
+    up, so they are still its children then), so these workers watch their parent's pid: the very
+    processes it started must outlive the thread, and still die soon after the parent."""
     proc = subprocess.Popen([sys.executable, "-c", HELPER_THREAD_PARENT], cwd=PROJECT_ROOT,
-                            env=dict(os.environ, PYTHONPATH=str(PROJECT_ROOT)))
+                            stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(PROJECT_ROOT)))
     try:
-        deadline = time.monotonic() + START_WITHIN_S
-        while len([c for c in _children(proc.pid) if b"spawn_main" in _cmdline(c)]) < 2:
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.1)
-        time.sleep(2.0)   # the helper thread ended long ago; PDEATHSIG would have killed them by now
+        pids = [int(p) for p in proc.stdout.readline().split()]
+        assert len(pids) == 2, "the parent did not report its two workers"
+        workers = {pid: _stat(pid)[2] for pid in pids}
+        time.sleep(2.0)   # the helper thread ended; PDEATHSIG, had it been set, would have fired by now
+        assert all(_alive(p, t) for p, t in workers.items())
         started = _children(proc.pid)
-        workers = {p: t for p, t in started.items() if b"spawn_main" in _cmdline(p)}
-        assert len(workers) == 2 and all(_alive(p, t) for p, t in workers.items())
+        assert set(workers) <= set(started)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
@@ -175,12 +182,80 @@ def test_workers_started_from_a_helper_thread_die_with_their_parent():
     assert survivors == []
 
 
-def test_a_pool_made_in_a_thread_that_ended_still_runs_its_tasks():
-    """In process: the workers of a pool built in a finished helper thread are alive and answer."""
+def test_a_pool_made_in_a_thread_that_ended_still_runs_its_tasks_on_the_same_workers():
+    """In process: the workers of a pool built in a finished helper thread are alive and answer
+    (not replaced by fresh ones, which the pool would do silently for a worker that died idle)."""
     made = []
-    maker = threading.Thread(target=lambda: made.append(WorkerPool(1)))
+
+    def make():
+        pool = WorkerPool(1)
+        for slot in pool._slots:
+            slot.wait_ready()   # the worker's start-up is done while this thread still runs
+        made.append(pool)
+
+    maker = threading.Thread(target=make)
     maker.start()
     maker.join()
+    first = made[0]._slots[0].worker
     time.sleep(1.0)   # PDEATHSIG, had it been set, would have fired at the thread's end
     outcomes = list(made[0].map(abs, [-3, -4]))
-    assert sorted(o.value for o in outcomes) == [3, 4] and not any(o.lost_worker for o in outcomes)
+    assert sorted(o.value for o in outcomes) == [3, 4]
+    assert {o.worker for o in outcomes} == {first} and not any(o.lost_worker for o in outcomes)
+
+
+def _campaign_file(folder, scenario, deltas):
+    path = folder / "short.toml"
+    path.write_text(f'name = "short"\ndescription = "runs to be killed"\nscenario = "{scenario}"\n'
+                    f'keep_time_series = false\n\n[parameters]\n"controller.delta" = {list(deltas)!r}\n',
+                    encoding="utf-8")
+    return path
+
+
+def _ours_on_scheduler(dask_scheduler):
+    """Run on the scheduler: the campaign's task keys it still holds, and its client ids."""
+    keys = [str(k) for k in dask_scheduler.tasks if str(k).startswith("cosim-run-")]
+    processing = [k for k in keys if dask_scheduler.tasks[k].state == "processing"]
+    return {"keys": keys, "processing": processing, "clients": sorted(dask_scheduler.clients)}
+
+
+def test_a_killed_campaign_leaves_nothing_of_its_own_on_a_dask_cluster(scenarios, dask_cluster, tmp_path):
+    """The campaign starts no cluster of its own (``--scheduler`` connects to a running one), so
+    there are no processes of ours to kill there. What is ours is its client and its tasks: once it is
+    killed the scheduler must drop both (the client's connection closes with the process), and the
+    cluster's own workers must live on."""
+    from distributed import Client
+
+    campaign = _campaign_file(tmp_path, scenarios / "nominal.toml", [0.15, 0.2, 0.25, 0.3])
+    cmd = [sys.executable, "-m", "cosim", "campaign", str(campaign), "--out", str(tmp_path / "camp"),
+           "--scheduler", dask_cluster.scheduler_address, "--no-progress"]
+    with Client(dask_cluster.scheduler_address, timeout=30) as client:
+        before = set(client.run_on_scheduler(_ours_on_scheduler)["clients"])
+        proc = subprocess.Popen(cmd, cwd=PROJECT_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            deadline = time.monotonic() + START_WITHIN_S
+            while not client.run_on_scheduler(_ours_on_scheduler)["processing"]:
+                assert proc.poll() is None, proc.stderr.read().decode()
+                assert time.monotonic() < deadline, "the campaign's runs did not start on the cluster"
+                time.sleep(0.2)
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        # The scheduler sees the closed connection at once and forgets the client's tasks; the bound is
+        # the same teardown margin as for the local workers.
+        deadline = time.monotonic() + GONE_WITHIN_S
+        while time.monotonic() < deadline:
+            left = client.run_on_scheduler(_ours_on_scheduler)
+            if not left["keys"] and set(left["clients"]) <= before:
+                break
+            time.sleep(0.1)
+        assert left["keys"] == [] and set(left["clients"]) <= before, left
+        assert len(client.scheduler_info()["workers"]) == 2        # the cluster is not ours to stop
+        # A run already executing on a Dask worker thread cannot be interrupted: it flies to its end
+        # and its result is dropped. Wait for that here, so later tests get idle workers.
+        deadline = time.monotonic() + START_WITHIN_S
+        while any(client.run(lambda dask_worker: len(dask_worker.state.executing)).values()):
+            assert time.monotonic() < deadline
+            time.sleep(0.5)
