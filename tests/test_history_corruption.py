@@ -157,3 +157,31 @@ def test_a_page_damaged_during_the_night_keeps_the_nights_results(real_night, tm
         assert (out / item["run_dir"] / "timeseries.parquet").exists()
         assert (out / item["report"]).exists()
     assert "PARTIAL NIGHT" in (out / "index.html").read_text(encoding="utf-8")
+
+
+#: A writer killed mid-commit: enough rows, with a one-page cache, that SQLite spills changed pages
+#: into the file before the commit, so the file on its own is inconsistent and the journal is hot.
+KILLED_MID_COMMIT = """
+import os, sqlite3, sys
+db = sqlite3.connect(sys.argv[1])
+db.execute("PRAGMA cache_size = 1")
+db.execute("BEGIN")
+for i in range(2000):
+    db.execute("INSERT INTO metric_values VALUES (?, ?, ?)", (1, f"spilled.{i}" + "x" * 200, 1.0))
+os._exit(0)
+"""
+
+
+def test_a_history_left_mid_commit_by_a_killed_night_is_rolled_back_not_refused(real_night, tmp_path):
+    """The one case where the check may write: SQLite's own rollback of a hot journal (a read-only
+    connection cannot do it). The file must come back to its last committed bytes, journal gone."""
+    from cosim.nightly.history import check_history
+
+    history = tmp_path / "history.sqlite"
+    shutil.copy(real_night["history"], history)
+    committed = history.read_bytes()
+    subprocess.run([sys.executable, "-c", KILLED_MID_COMMIT, str(history)], check=True, timeout=60)
+    journal = tmp_path / "history.sqlite-journal"
+    assert journal.exists() and history.read_bytes() != committed   # a hot journal, a half-written file
+    check_history(history)
+    assert not journal.exists() and history.read_bytes() == committed

@@ -134,45 +134,76 @@ def _truncation(path):
     return None
 
 
+class _HotJournal(Exception):
+    """The file has a hot journal: a write was interrupted (the process killed mid-commit)."""
+
+
+def _problem(path):
+    """Why the existing file ``path`` is not a usable history, or None; raises :class:`_HotJournal`."""
+    # A file mid-commit may be any length until its journal is rolled back; only then is size news.
+    truncated = None if Path(f"{path}-journal").exists() else _truncation(path)
+    if truncated is not None:
+        return f"damaged SQLite file, {truncated}"
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30)
+    except sqlite3.Error as exc:
+        return f"cannot open the history read-only: {exc}"
+    try:
+        db.execute("PRAGMA schema_version").fetchone()   # reads the header: SQLite or not, hot journal
+        found = _first_problem(db)
+        return _schema_problem(_columns(db)) if found is None else f"damaged SQLite file: {found}"
+    except sqlite3.DatabaseError as exc:
+        code = getattr(exc, "sqlite_errorcode", None)
+        if code == sqlite3.SQLITE_READONLY_ROLLBACK:
+            raise _HotJournal() from None
+        if code == sqlite3.SQLITE_NOTADB:
+            return "not a SQLite database (its header is not SQLite's)"
+        return f"damaged SQLite file: {exc}"
+    finally:
+        db.close()
+
+
+def _roll_back(path):
+    """Let SQLite roll back an interrupted write from its hot journal (its own recovery, which any
+    read-write open does first): the file returns to its last committed state and the journal goes."""
+    db = sqlite3.connect(path, timeout=30)
+    try:
+        db.execute("PRAGMA schema_version").fetchone()
+    except sqlite3.DatabaseError:
+        pass   # the check that follows names what is wrong
+    finally:
+        db.close()
+
+
 def check_history(path):
     """Refuse a history file that cosim cannot use, before anything writes to it.
 
     A missing file is fine (it is created at the first night). An existing one is opened read-only
     (nothing is created or changed beside it, not even a journal) and must be a SQLite database that
     passes ``PRAGMA integrity_check`` and holds the tables and columns of :data:`SCHEMA` (or no table
-    at all).
+    at all). One exception to read-only: a file left with a hot journal by a night killed while it
+    committed is first rolled back to its last committed state, as SQLite itself would on opening it
+    (a read-only connection cannot), and then checked.
 
     Raises
     ------
     InputError
-        Naming the file and the reason: not SQLite, damaged (SQLite's first finding), another
-        program's database, or an older or foreign schema.
+        Naming the file and the reason: not SQLite, truncated, damaged (SQLite's first finding),
+        another program's database, or an older or foreign schema.
     """
     path = Path(path)
     if not path.exists():
         return
     if not path.is_file():
         raise InputError(path, "", "the history is not a regular file")
-    truncated = _truncation(path)
-    if truncated is not None:
-        raise InputError(path, "", f"damaged SQLite file, {truncated}; the file was left as it is")
     try:
-        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30)
-    except sqlite3.Error as exc:
-        raise InputError(path, "", f"cannot open the history read-only: {exc}") from None
-    try:
-        problem = _first_problem(db)
-        if problem is None:
-            problem = _schema_problem(_columns(db))
-        else:
-            problem = f"damaged SQLite file: {problem}"
-    except sqlite3.DatabaseError as exc:
-        if getattr(exc, "sqlite_errorcode", None) == sqlite3.SQLITE_NOTADB:
-            problem = "not a SQLite database (its header is not SQLite's)"
-        else:
-            problem = f"damaged SQLite file: {exc}"
-    finally:
-        db.close()
+        problem = _problem(path)
+    except _HotJournal:
+        _roll_back(path)
+        try:
+            problem = _problem(path)
+        except _HotJournal:
+            problem = "its journal of an interrupted write could not be rolled back"
     if problem is not None:
         raise InputError(path, "", f"{problem}; the file was left as it is")
 
