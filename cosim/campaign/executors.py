@@ -12,6 +12,11 @@ decides that a loss is final:
   ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` to record a loss at the first death, as locally.
 
 Either way a rerun of the campaign into the same folder runs lost runs again.
+
+Processes: the local pool's workers die with the campaign, even on ``kill -9`` (see
+:mod:`cosim.parallel`). With ``--scheduler`` the campaign starts no cluster of its own, only a client:
+when the campaign ends, however, the scheduler drops the client and forgets its tasks; a run already
+executing on a Dask worker thread cannot be interrupted and flies to its end, its result dropped.
 """
 
 from __future__ import annotations
