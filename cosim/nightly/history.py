@@ -94,8 +94,9 @@ def _columns(db):
 
 def _first_problem(db):
     """None when ``PRAGMA integrity_check`` finds the file sound, else its first finding and how many."""
-    # integrity_check (not quick_check) also matches every index against its table; a history holds a
-    # few thousand rows a year, which it checks in milliseconds.
+    # integrity_check (not quick_check) also matches every index against its table. Measured on a
+    # year of nights (365 x 11 scenarios, 27 MB): 0.8 s (quick_check 0.3 s) on the loaded 2-core
+    # machine, done twice a night (up front and at the open): small beside the night's flights.
     found = [row[0] for row in db.execute("PRAGMA integrity_check")]
     if found == ["ok"]:
         return None
