@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -34,8 +35,11 @@ def night1(tmp_path_factory):
     write_scenario(scen, "known_limit", BROKEN, expect="tracks a 1 deg step within 1e-6 deg: it cannot")
     write_scenario(scen, "maybe_fixed", GENEROUS, expect="was thought to fail; it flies fine")
     history = root / "history.sqlite"
-    proc = cosim("nightly", scen, "--out", root / "night1", "--history", history, "--workers", 2)
-    return {"root": root, "scen": scen, "history": history, "out": root / "night1", "proc": proc}
+    base_root = root / "baselines"     # not the committed baselines/: the test accepts its own
+    proc = cosim("nightly", scen, "--out", root / "night1", "--history", history, "--workers", 2,
+                 "--baseline-root", base_root)
+    return {"root": root, "scen": scen, "history": history, "out": root / "night1", "proc": proc,
+            "base_root": base_root}
 
 
 def test_broken_threshold_fails_the_night_with_the_reason_in_summary(night1):
@@ -82,8 +86,8 @@ def test_index_links_each_report_and_shows_validity_and_coverage(night1):
 @pytest.fixture(scope="module")
 def accepted(night1):
     proc = cosim("baseline", "accept", night1["out"], "--reason", "first night of the test", "--history",
-                 night1["history"])
-    return {**night1, "accept": proc, "baseline": night1["root"] / "baseline" / "default"}
+                 night1["history"], "--baseline-root", night1["base_root"])
+    return {**night1, "accept": proc, "baseline": night1["base_root"] / "default"}
 
 
 def test_baseline_accept_is_recorded_with_when_and_why(accepted):
@@ -102,7 +106,7 @@ def night2(accepted):
     gold = accepted["baseline"] / "golden"
     a = pd.read_parquet(gold / "clean_a.parquet")
     shift_from = 3.0
-    a.loc[a["time_s"] >= shift_from, "plant.fpa_rad"] += 0.2 * RAD_PER_DEG   # ten times the 0.02 deg tube
+    a.loc[a["time_s"] >= shift_from, "plant.fpa_rad"] += np.float32(0.2 * RAD_PER_DEG)  # 10x the 0.02 deg tube
     a.to_parquet(gold / "clean_a.parquet", index=False)
     b = pd.read_parquet(gold / "clean_b.parquet")
     b.iloc[:-1].to_parquet(gold / "clean_b.parquet", index=False)           # one sample fewer: another grid
@@ -111,7 +115,7 @@ def night2(accepted):
     for name in ("clean_a", "clean_b"):
         shutil.copy(accepted["scen"] / f"{name}.toml", scen2 / f"{name}.toml")
     proc = cosim("nightly", scen2, "--out", accepted["root"] / "night2", "--history", accepted["history"],
-                 "--baseline", "default", "--workers", 2)
+                 "--baseline", "default", "--baseline-root", accepted["base_root"], "--workers", 2)
     return {**accepted, "scen2": scen2, "out2": accepted["root"] / "night2", "proc2": proc, "shift_from": shift_from,
             "first_shifted": float(a.loc[a["time_s"] >= shift_from, "time_s"].iloc[0])}
 
@@ -142,7 +146,7 @@ def test_second_night_reports_what_changed_and_trends_span_both(night2):
 def test_interrupted_night_is_partial_and_left_out_of_trends(night2):
     out3 = night2["root"] / "night3"
     cmd = [sys.executable, "-m", "cosim", "nightly", str(night2["scen2"]), "--out", str(out3),
-           "--history", str(night2["history"]), "--workers", "1"]
+           "--history", str(night2["history"]), "--baseline-root", str(night2["base_root"]), "--workers", "1"]
     proc = subprocess.Popen(cmd, cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 300     # a guard against a hung child, not a timing assertion

@@ -1,7 +1,8 @@
 """``python -m cosim baseline accept DIR [--reason TEXT] [--name NAME] [--history FILE]``.
 
-Promotes a complete night's results (metrics and golden time series) to the baseline and records when
-and why in the history.
+Promotes a complete night's results (metrics and golden time series) to the baseline, by default
+``baselines/<NAME>/`` at the project root (committed with the code), and records when and why in the
+history.
 """
 
 
@@ -12,7 +13,8 @@ def add_arguments(parser):
     accept.add_argument("--reason", default=None, help="why this night becomes the baseline (recorded)")
     accept.add_argument("--name", default="default", help="baseline name (default: default)")
     accept.add_argument("--history", default="reports/history.sqlite", help="SQLite history (default: reports/history.sqlite)")
-    accept.add_argument("--baseline-root", default=None, help="folder holding baselines (default: baseline/ beside the history)")
+    accept.add_argument("--baseline-root", default=None,
+                        help="folder holding baselines (default: baselines/ at the project root, committed)")
 
 
 def main(args):
@@ -21,7 +23,9 @@ def main(args):
     result = accept(args.night_dir, name=args.name, reason=args.reason, history_path=args.history,
                     root=args.baseline_root)
     print(f"baseline {args.name!r} accepted {result['accepted_at']} in {result['folder']}: "
-          f"{len(result['promoted'])} scenarios promoted" +
-          (f"; not promoted (did not fly to the end, or expected to fail; an earlier entry is kept): "
-           f"{', '.join(s['name'] for s in result['skipped'])}" if result["skipped"] else ""))
+          f"{len(result['promoted'])} scenarios promoted")
+    for item in result["skipped"]:
+        print(f"  not promoted: {item['name']} ({item['why']})")
+    if result["dropped"]:
+        print(f"  dropped (not in that night): {', '.join(result['dropped'])}")
     return 0

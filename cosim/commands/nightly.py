@@ -1,20 +1,27 @@
-"""``python -m cosim nightly [SCENARIO_DIR] --out DIR [--history FILE] [--baseline NAME]``.
+"""``python -m cosim nightly [SCENARIO_DIR] [--out DIR] [--history FILE] [--baseline NAME]``.
+
+Without ``--out`` the night goes to ``reports/nightly/<UTC date and time>``; it is judged against the
+baseline committed in ``baselines/default`` unless told otherwise.
 
 Exit status 0 when every scenario passes (an expected failure that fails counts as a pass), 1 when any
 fails a threshold, fails to fly or regresses against the baseline, 2 on bad input.
 """
 
 import sys
+from datetime import datetime, timezone
+from pathlib import Path
 
 
 def add_arguments(parser):
     parser.add_argument("scenario_dir", nargs="?", default="scenarios", help="folder of scenario TOML files (default: scenarios/)")
-    parser.add_argument("--out", required=True, help="night output folder: runs/, summary.json, index.html")
+    parser.add_argument("--out", default=None, help="night output folder: runs/, summary.json, index.html "
+                                                    "(default: reports/nightly/<UTC date and time>)")
     parser.add_argument("--history", default="reports/history.sqlite", help="SQLite history (default: reports/history.sqlite)")
     parser.add_argument("--baseline", default=None,
                         help="baseline name to judge against (default: 'default', skipped when never accepted; "
                              "a name given here must exist)")
-    parser.add_argument("--baseline-root", default=None, help="folder holding baselines (default: baseline/ beside the history)")
+    parser.add_argument("--baseline-root", default=None,
+                        help="folder holding baselines (default: baselines/ at the project root, committed)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: the core count)")
     parser.add_argument("--sweep", metavar="SCENARIO", default=None,
                         help="after the night, sweep this scenario's amplitude and show the validity envelope")
@@ -25,6 +32,11 @@ def add_arguments(parser):
                         help="comma-separated values (default for FPA steps: 0.5,1,2,3,5,7.5,10 deg)")
     parser.add_argument("--sweep-bound-deg", type=float, default=None,
                         help="stated bound on the max FPA prediction error, deg (default 0.3)")
+
+
+def default_out():
+    """``reports/nightly/<UTC date and time>``: a new folder for each night, sorted by when it ran."""
+    return Path("reports") / "nightly" / datetime.now(timezone.utc).strftime("%Y-%m-%dT%H%M%SZ")
 
 
 def main(args):
@@ -47,6 +59,8 @@ def main(args):
         if not bound > 0:
             raise InputError("--sweep-bound-deg", "", "must be > 0")
         sweep = {"scenario": args.sweep, "key": args.sweep_key, "amplitudes": amplitudes, "bound_deg": bound}
+    if args.out is None:
+        args.out = default_out()
     summary = run_night(args.scenario_dir, args.out, args.history, baseline_name=args.baseline or "default",
                         baseline_root=args.baseline_root, workers=args.workers,
                         require_baseline=args.baseline is not None, sweep=sweep)

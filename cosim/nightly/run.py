@@ -114,12 +114,14 @@ def _entry(path, scenario, outcome, baseline, out_dir):
     if run_dir and (Path(run_dir) / "timeseries.parquet").exists():
         table = pd.read_parquet(Path(run_dir) / "timeseries.parquet")
     base_entry = None if baseline is None else baseline["scenarios"].get(scenario.name)
-    golden = None
+    golden, table_at_golden = None, table
     if base_entry is not None and scenario.expect != "fail":
         golden = baseline_store.golden_table(baseline, scenario.name)
+        if table is not None:   # compared at exactly the rows the golden series keeps
+            table_at_golden = baseline_store.at_golden_rows(table, base_entry)
     verdict = judge(scenario.name, run["status"], run.get("reason"), run.get("metrics") or {},
                     scenario.threshold_map(), expect=scenario.expect, scenario_hash=scenario.hash,
-                    baseline=base_entry, table=table, golden=golden)
+                    baseline=base_entry, table=table_at_golden, golden=golden)
     entry = verdict.to_dict()
     report = Path(run_dir) / "report.html" if run_dir else None
     entry.update({
@@ -153,7 +155,9 @@ def changes_since(previous, previous_results, night, entries):
     }
 
 
-def _write_outputs(out_dir, history, night_id, entries, changes, sweep=None):
+def _write_outputs(out_dir, history, night_id, entries, changes, sweep=None, accepted=None):
+    """summary.json and index.html; ``accepted``: the baseline judged against, as its baseline.json says
+    (a fresh clone's history has no acceptance record of the committed baseline)."""
     from cosim.report.nightly_index import write_index
 
     night = history.night(night_id)
@@ -167,7 +171,8 @@ def _write_outputs(out_dir, history, night_id, entries, changes, sweep=None):
         "validity_sweep": sweep,
     }
     write_json_atomic(Path(out_dir) / "summary.json", _json_safe(summary))
-    write_index(Path(out_dir) / "index.html", summary, history.trends(), history.baselines())
+    write_index(Path(out_dir) / "index.html", summary, history.trends(),
+                history.baselines() if accepted is None else accepted)
     return summary
 
 
@@ -196,7 +201,8 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
     history_path : path
         SQLite history file (created when missing).
     baseline_name : str
-        The baseline judged against, in ``baseline_root`` (default: ``baseline/`` beside the history).
+        The baseline judged against, in ``baseline_root`` (default: ``baselines/`` at the project root,
+        committed with the code).
     require_baseline : bool
         When True, a baseline that was never accepted is bad input; otherwise the night is judged on the
         scenarios' thresholds alone.
@@ -218,13 +224,12 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
 
         for amplitude in sweep["amplitudes"]:     # every sweep point's override is checked up front
             load_scenario(sweep_path, overrides={sweep["key"]: amplitude})
-    folder = baseline_store.baseline_dir(history_path, baseline_name, baseline_root)
-    baseline = baseline_store.load_baseline(folder)
+    folder = baseline_store.baseline_dir(baseline_name, baseline_root)
+    baseline = baseline_store.load_baseline(folder)     # a broken baseline (a golden file missing) is bad input
     if baseline is None and require_baseline:
         raise InputError(folder, "", f"baseline {baseline_name!r} has never been accepted")
-    for name, entry in (baseline or {}).get("scenarios", {}).items():   # a broken baseline is bad input
-        if entry.get("golden") and not (folder / entry["golden"]).exists():
-            raise InputError(folder / entry["golden"], "", f"golden series of {name!r} named in the baseline is missing")
+    accepted = None if baseline is None else [{"name": baseline_name, "accepted_at": baseline.get("accepted_at"),
+                                               "reason": baseline.get("reason")}]
     out_dir = Path(out_dir)
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)
     tasks = [{"path": str(path), "run_dir": str(out_dir / "runs" / scenario.name)} for path, scenario in scenarios]
@@ -250,7 +255,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
             history.finish_night(night_id, "partial", note=f"interrupted after {len(entries)} of {len(tasks)} "
                                                            f"scenarios: {type(exc).__name__}: {exc}")
             try:
-                _write_outputs(out_dir, history, night_id, entries, {"previous": None})
+                _write_outputs(out_dir, history, night_id, entries, {"previous": None}, accepted=accepted)
             except Exception as write_exc:  # the interruption is the news; a report failure must not mask it
                 print(f"could not write the partial night's summary: {write_exc}", file=log)
             raise
@@ -258,7 +263,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         previous = history.previous_complete_night(night_id)
         changes = changes_since(previous, history.results(previous["id"]) if previous else [],
                                 history.night(night_id), entries)
-        summary = _write_outputs(out_dir, history, night_id, entries, changes)
+        summary = _write_outputs(out_dir, history, night_id, entries, changes, accepted=accepted)
         if sweep is None:
             return summary
         from cosim.validity import run_sweep
@@ -267,4 +272,4 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         print(f"validity sweep of {sweep['scenario']} over {sweep['key']}", file=log, flush=True)
         sweep_result = run_sweep(sweep_path, sweep["key"], sweep["amplitudes"], out_dir / "validity_sweep",
                                  bound_deg=sweep["bound_deg"], workers=workers)
-        return _write_outputs(out_dir, history, night_id, entries, changes, sweep_result)
+        return _write_outputs(out_dir, history, night_id, entries, changes, sweep_result, accepted=accepted)
