@@ -20,8 +20,22 @@ Definitions that need a choice (each constant below states it):
   on the command to the actuator (``<surface>_cmd_chatter_*``, 1 deg/s threshold) shows a chattering
   controller even where the actuator filters it out. The measure sees oscillations below half the
   table's sampling rate only.
-- Sustained oscillation (a limit cycle slower than chatter): the mean reversal rate over the whole run
-  above ``OSCILLATION_MEAN_LIMIT_PER_S``, i.e. an oscillation of 0.5 Hz or more kept up for the run.
+- Sustained oscillation, at any frequency from the phugoid band to the table's Nyquist rate
+  (:mod:`cosim.oscillation`: detrended windows at the end of the run, several cycles of consistent
+  period and swing): on the FPA tracking error (``ref.fpa_rad - plant.fpa_rad``), pitch rate, each
+  surface and each command, ``<signal>_osc_amplitude_<unit>`` (0 when none is found),
+  ``<signal>_osc_freq_hz`` (None when none is found) and ``<signal>_osc_growth`` (fractional growth
+  of the swing per cycle; 0 when none is found); the same on the fault-free twin as ``nominal_*``.
+- Command authority: ``<surface>_cmd_beyond_travel_fraction``, the fraction of rows whose command
+  ``cmd.<surface>_rad`` lies beyond the surface's travel (``min_rad``/``max_rad`` as flown) by more
+  than ``POSITION_SATURATION_TOL_RAD``, and ``<surface>_cmd_beyond_travel_max_deg``, the largest
+  excess. ``cmd.*`` is what the actuator was told: the controller's command, except while a command
+  fault (jam, runaway, hardover) overrides it, when it is the fault's command (which stays within
+  travel); ``ctrl.*`` always holds the controller's own command. A loss of effectiveness or
+  airframe damage does not touch commands, so there ``cmd.*`` is the controller's.
+- Acceptance: every threshold of the scenario, and for each metric the scenario does not limit, the
+  default in ``DEFAULT_THRESHOLDS`` (on the airframe and on its fault-free twin); the twin must also
+  have flown to the end. ``passed`` is all of it; ``failure_reasons`` says in words what failed.
 - Rate-bound loop (a warning, not a threshold): a surface at its rate limit for more than
   ``RATE_BOUND_WARNING_FRACTION`` of the flight. The design model has no actuator dynamics, so such
   a flight tests the actuator rather than the design.
@@ -33,6 +47,7 @@ import math
 
 import numpy as np
 
+from cosim.oscillation import N_CYCLES, sustained_oscillation
 from cosim.plants.interface import SURFACES
 from cosim.units import DEG_PER_RAD, RAD_PER_DEG
 
@@ -45,7 +60,6 @@ CHATTER_RATE_FRACTION_OF_LIMIT = 0.1  # ... but at most a tenth of a slow surfac
 CHATTER_WINDOW_S = 1.0
 CHATTER_PEAK_LIMIT_PER_S = 10.0       # 10 reversals in 1 s = a 5 Hz oscillation, far above the airframe's
                                       # short-period mode (~0.2 Hz in A_p) and any commanded manoeuvre
-OSCILLATION_MEAN_LIMIT_PER_S = 1.0    # a smooth FPA-step manoeuvre scores ~0.1-0.6 reversals/s over a run
 RATE_BOUND_WARNING_FRACTION = 0.1    # the shipped cases that fly as designed stay below 0.002; a
                                       # 1 deg/s stabilizer under the paper's allocation sits at 0.95+
 END_WINDOW_S = 5.0                    # window for the end-of-run FPA sag
@@ -75,8 +89,56 @@ _SURFACE_METRICS = (
     "max_rate_deg_s",
 )
 
+#: Signals measured for sustained oscillations: name -> (unit of the amplitude, default amplitude
+#: limit in that unit, why). The detection floor is OSC_FLOOR_FRACTION of the limit.
+OSC_SIGNALS = {
+    "fpa_error": ("deg", 0.25, "half the 0.5 deg band the paper cases hold the FPA to (fpa_max_dev_from_"
+                               "nominal_deg); no shipped passing scenario shows one"),
+    "q": ("deg_s", 0.5, "at the 0.5 Hz mode of the runaway cases a 1 deg elevator swing moves q by "
+                        "~0.21 deg/s (measured, campaigns/runaway_envelope.toml 4 deg/s rows); no shipped "
+                        "passing scenario shows one"),
+    **{name: ("deg", 1.0, "twice the largest in a shipped passing scenario: stab_runaway's elevator and "
+                          "its command, +-0.51 deg at 0.48 Hz")
+       for s in SURFACES for name in (s, f"{s}_cmd")},
+}
+#: Oscillations of less than a tenth of their limit are not reported (amplitude 0): measured a tenth
+#: of the way to failing, a growing one is seen well before it fails, and the swings below are the
+#: decaying ends of manoeuvres rather than a mode of the loop.
+OSC_FLOOR_FRACTION = 0.1
+#: Default growth limit, per cycle, for every oscillation above its floor: stab_runaway as shipped
+#: measures +0.01; +5 % a cycle doubles the swing in 14 cycles (30 s at 0.48 Hz). stab_runaway flown
+#: 130 s measures +0.08 and is lost at 151 s.
+OSC_GROWTH_LIMIT = 0.05
+#: Default limit on the fraction of the flight a command lies beyond travel: every shipped passing
+#: scenario measures 0; 1 % (0.6 s of a 60 s flight) leaves a brief demand at a stop unpunished, a
+#: controller asking for authority the surface does not have is not.
+BEYOND_TRAVEL_FRACTION_LIMIT = 0.01
+
+_PLANT_OSC_METRICS = tuple(name for sig, (unit, _, _) in OSC_SIGNALS.items()
+                           for name in (f"{sig}_osc_amplitude_{unit}", f"{sig}_osc_freq_hz", f"{sig}_osc_growth"))
+_AUTHORITY_METRICS = tuple(f"{s}_cmd_beyond_travel_{m}" for s in SURFACES for m in ("fraction", "max_deg"))
+#: The oscillation and authority metrics, on the airframe and (``nominal_``) on the fault-free twin.
+HEALTH_METRICS = tuple(p + m for p in ("", "nominal_") for m in _PLANT_OSC_METRICS + _AUTHORITY_METRICS)
+
 #: Every metric name a scenario's [thresholds] may use (scenario.py validates against this).
-METRIC_NAMES = _RUN_METRICS + tuple(f"{s}_{m}" for s in SURFACES for m in _SURFACE_METRICS)
+METRIC_NAMES = (_RUN_METRICS + tuple(f"{s}_{m}" for s in SURFACES for m in _SURFACE_METRICS)
+                + HEALTH_METRICS)
+
+
+def _default_thresholds():
+    out = {}
+    for prefix, whose in (("", ""), ("nominal_", " (fault-free twin)")):
+        for sig, (unit, limit, why) in OSC_SIGNALS.items():
+            out[f"{prefix}{sig}_osc_amplitude_{unit}"] = (limit, why + whose)
+            out[f"{prefix}{sig}_osc_growth"] = (OSC_GROWTH_LIMIT, "a growing oscillation" + whose)
+        for s in SURFACES:
+            out[f"{prefix}{s}_cmd_beyond_travel_fraction"] = (
+                BEYOND_TRAVEL_FRACTION_LIMIT, "command beyond travel" + whose)
+    return out
+
+
+#: Limits judged on every run unless its scenario sets its own for the metric: name -> (limit, why).
+DEFAULT_THRESHOLDS = _default_thresholds()
 
 
 def _column(table, name):
@@ -195,6 +257,77 @@ def surface_metrics(table, surface, limits=None):
     return out
 
 
+def _rate_hz(t):
+    """Rows per second of the table (its rows are one per controller tick), or None."""
+    steps = np.diff(t[np.isfinite(t)])
+    steps = steps[steps > 0]
+    return float(1.0 / np.median(steps)) if steps.size else None
+
+
+def _osc_signal(table, sig, prefix):
+    """The signal ``sig`` of :data:`OSC_SIGNALS` in its unit (deg, deg/s), from the airframe's columns
+    (``prefix`` "") or the fault-free twin's ("nominal_"), or None."""
+    block = "nominal" if prefix else "plant"
+    if sig == "fpa_error":
+        ref, fpa = _column(table, "ref.fpa_rad"), _column(table, f"{block}.fpa_rad")
+        return None if ref is None or fpa is None else (ref - fpa) * DEG_PER_RAD
+    if sig == "q":
+        name = f"{block}.q_rad_s"
+    elif sig.endswith("_cmd"):
+        surface = sig[:-len("_cmd")]
+        name = f"nominal.cmd_{surface}_rad" if prefix else f"cmd.{surface}_rad"
+    else:
+        name = f"{block}.{sig}_rad"
+    x = _column(table, name)
+    return None if x is None else x * DEG_PER_RAD
+
+
+def oscillation_metrics(table, prefix=""):
+    """``<prefix><signal>_osc_amplitude_<unit>``, ``_osc_freq_hz``, ``_osc_growth`` for every signal of
+    :data:`OSC_SIGNALS` (see :func:`cosim.oscillation.sustained_oscillation`), and for each the window
+    it was found in (``windows``: signal -> s, not a metric). No oscillation: amplitude 0, frequency
+    None, growth 0; a missing column: all None."""
+    out, windows = {}, {}
+    t = _column(table, "time_s")
+    rate = None if t is None else _rate_hz(t)
+    for sig, (unit, limit, _) in OSC_SIGNALS.items():
+        keys = (f"{prefix}{sig}_osc_amplitude_{unit}", f"{prefix}{sig}_osc_freq_hz", f"{prefix}{sig}_osc_growth")
+        out.update(dict.fromkeys(keys))
+        x = _osc_signal(table, sig, prefix)
+        if x is None or rate is None:
+            continue
+        found = sustained_oscillation(x, rate, OSC_FLOOR_FRACTION * limit)
+        if found is None:
+            out[keys[0]], out[keys[2]] = 0.0, 0.0
+            continue
+        out[keys[0]], out[keys[1]], out[keys[2]] = found.amplitude, found.freq_hz, found.growth
+        windows[prefix + sig] = found.window_s
+    return out, windows
+
+
+def authority_metrics(table, limits, prefix=""):
+    """Per surface, ``<prefix><surface>_cmd_beyond_travel_fraction`` (rows whose command lies beyond the
+    travel by more than ``POSITION_SATURATION_TOL_RAD``, over the rows with a finite command) and
+    ``_max_deg`` (the largest excess, 0 when none); None without the command or the limits.
+
+    The command is ``cmd.<surface>_rad`` (``nominal.cmd_<surface>_rad`` for the twin): what the
+    actuator was told, i.e. the controller's command unless a command fault overrides it (see the
+    module docstring)."""
+    out = {}
+    for s in SURFACES:
+        frac, big = f"{prefix}{s}_cmd_beyond_travel_fraction", f"{prefix}{s}_cmd_beyond_travel_max_deg"
+        out[frac] = out[big] = None
+        cmd = _column(table, f"nominal.cmd_{s}_rad" if prefix else f"cmd.{s}_rad")
+        lo, hi = _limit(limits, s, "min_rad"), _limit(limits, s, "max_rad")
+        if cmd is None or lo is None or hi is None:
+            continue
+        cmd = cmd[np.isfinite(cmd)]
+        excess = np.maximum(cmd - hi, lo - cmd)
+        out[frac] = float(np.mean(excess > POSITION_SATURATION_TOL_RAD))
+        out[big] = float(max(excess.max(), 0.0) * DEG_PER_RAD)
+    return out
+
+
 def run_metrics(table, vtas_command_mps=None):
     """The whole-run metrics (see ``_RUN_METRICS`` for each definition)."""
     out = dict.fromkeys(_RUN_METRICS)
@@ -237,19 +370,109 @@ def run_metrics(table, vtas_command_mps=None):
     return out
 
 
-def judge_thresholds(values, thresholds):
-    """``{name: {"limit", "value", "pass"}}``: a threshold is an upper limit; a missing value fails."""
+def judge_thresholds(values, thresholds, defaults=None):
+    """``{name: {"limit", "value", "pass", "source"}}``: a threshold is an upper limit; a missing value
+    fails. ``thresholds`` (the scenario's) have ``source`` "scenario"; ``defaults`` (name -> limit, or
+    name -> (limit, why)) are judged for the names the scenario does not set, ``source`` "default",
+    where the run has the metric (a table without the twin's columns or without surface limits, as
+    in a hand-made test table, cannot be judged on them; a real run always has them)."""
     judged = {}
-    for name, limit in dict(thresholds).items():
+    limits = {name: (limit, "scenario") for name, limit in dict(thresholds).items()}
+    for name, limit in dict(defaults or {}).items():
+        if name not in limits and values.get(name) is not None:
+            limits[name] = (limit[0] if isinstance(limit, tuple) else limit, "default")
+    for name, (limit, source) in limits.items():
         value = values.get(name)
         ok = value is not None and math.isfinite(value) and value <= limit
-        judged[name] = {"limit": float(limit), "value": value, "pass": bool(ok)}
+        judged[name] = {"limit": float(limit), "value": value, "pass": bool(ok), "source": source}
     return judged
+
+
+def _signal_words(sig):
+    """How a reason names an oscillation signal: "FPA tracking error", "pitch rate q", "elevator
+    command", ..., with "fault-free twin: " for ``nominal_*``."""
+    twin = sig.startswith("nominal_")
+    base = sig[len("nominal_"):] if twin else sig
+    words = {"fpa_error": "FPA tracking error", "q": "pitch rate q"}.get(base, base.replace("_cmd", " command"))
+    return ("fault-free twin: " if twin else "") + words
+
+
+def _describe_oscillation(values, sig, unit, windows):
+    amp = values.get(f"{sig}_osc_amplitude_{unit}")
+    freq = values.get(f"{sig}_osc_freq_hz")
+    growth = values.get(f"{sig}_osc_growth")
+    shown_unit = "deg/s" if unit == "deg_s" else "deg"
+    if amp is None:
+        return "not measured"
+    if not amp:
+        return "no sustained oscillation"
+    where = f" over the last {N_CYCLES} cycles (found in the last {windows[sig]:.0f} s)" if sig in windows else ""
+    return (f"oscillates +-{amp:.3g} {shown_unit} at {freq:.3g} Hz, "
+            f"{'growing' if growth > 0 else 'decaying'} {100 * abs(growth):.0f} % a cycle{where}")
+
+
+def oscillation_summary(values, windows=None):
+    """Signal -> one sentence on its sustained oscillation (amplitude, frequency, growth, window) or
+    "no sustained oscillation", for the airframe and the twin; for the report and the CLI."""
+    windows = windows or {}
+    return {p + sig: _describe_oscillation(values, p + sig, unit, windows)
+            for p in ("", "nominal_") for sig, (unit, _, _) in OSC_SIGNALS.items()}
+
+
+def _limit_words(name, judged, unit):
+    limit, source = judged["limit"], judged["source"]
+    if name.endswith("_osc_growth"):
+        return f"the {100 * limit:g} % a cycle growth limit ({source})"
+    return f"the {limit:g} {'deg/s' if unit == 'deg_s' else 'deg'} amplitude limit ({source})"
+
+
+def _authority_reason(prefix, s, judged, values, limits):
+    lo, hi = _limit(limits, s, "min_rad"), _limit(limits, s, "max_rad")
+    travel = "" if lo is None or hi is None else f" ({lo * DEG_PER_RAD:.3g} to {hi * DEG_PER_RAD:+.3g} deg)"
+    value = judged["value"]
+    excess = values.get(f"{prefix}{s}_cmd_beyond_travel_max_deg")
+    by = "" if excess is None else f", by up to {excess:.3g} deg"
+    shown = "n/a" if value is None else f"{100 * value:.1f} %"
+    return (f"{'fault-free twin: ' if prefix else ''}{s} command beyond its travel{travel} for {shown} of "
+            f"the flight{by}: above the {100 * judged['limit']:g} % limit ({judged['source']})")
+
+
+def failure_reasons(status, thresholds, values, limits=None, twins=None, windows=None):
+    """What failed the run, in words: its status, the fault-free twin's, each threshold missed (an
+    oscillation named by signal, amplitude, frequency and growth, one sentence per signal; a command
+    excess by surface, fraction and size)."""
+    reasons = []
+    if status.get("status", "ok") != "ok":
+        reasons.append(f"run {status.get('status')}: {status.get('reason', '')}".rstrip(": "))
+    nominal = (twins or {}).get("nominal")
+    if isinstance(nominal, dict) and nominal.get("status", "ok") != "ok":
+        reasons.append(f"fault-free twin {nominal.get('status')}: {nominal.get('reason', '')}".rstrip(": "))
+    summary = oscillation_summary(values, windows)
+    failed = {name: j for name, j in thresholds.items() if not j["pass"]}
+    worded = {p + n for p in ("", "nominal_") for sig, (unit, _, _) in OSC_SIGNALS.items()
+              for n in (f"{sig}_osc_amplitude_{unit}", f"{sig}_osc_growth")}
+    worded |= {f"{p}{s}_cmd_beyond_travel_fraction" for p in ("", "nominal_") for s in SURFACES}
+    for name, j in failed.items():
+        if name not in worded:
+            shown = "n/a" if j["value"] is None else f"{j['value']:.4g}"
+            reasons.append(f"threshold {name} = {shown} exceeds its limit {j['limit']:g} ({j['source']})")
+    for prefix in ("", "nominal_"):
+        for sig, (unit, _, _) in OSC_SIGNALS.items():
+            key = prefix + sig
+            names = [n for n in (f"{key}_osc_amplitude_{unit}", f"{key}_osc_growth") if n in failed]
+            if names:
+                reasons.append(f"{_signal_words(key)} {summary[key]}: above "
+                               + " and ".join(_limit_words(n, failed[n], unit) for n in names))
+        for s in SURFACES:
+            name = f"{prefix}{s}_cmd_beyond_travel_fraction"
+            if name in failed:
+                reasons.append(_authority_reason(prefix, s, failed[name], values, limits))
+    return reasons
 
 
 def chatter_verdict(values, limits=None):
     """Per surface: chatter of the surface (``detected``) and of its command (``command_detected``),
-    a sustained slower oscillation of either (``oscillating``), with the numbers behind each verdict."""
+    with the numbers behind each verdict. (Slower oscillations: :func:`oscillation_metrics`.)"""
     verdict = {}
     for s in SURFACES:
         mean = values.get(f"{s}_chatter_reversals_per_s")
@@ -261,10 +484,7 @@ def chatter_verdict(values, limits=None):
                       "peak_reversals_per_s": peak,
                       "mean_reversals_per_s": mean,
                       "rate_threshold_deg_s": threshold * DEG_PER_RAD,
-                      "oscillating": bool((mean is not None and mean > OSCILLATION_MEAN_LIMIT_PER_S)
-                                          or (cmd_mean is not None and cmd_mean > OSCILLATION_MEAN_LIMIT_PER_S)),
                       "command_mean_reversals_per_s": cmd_mean,
-                      "oscillation_mean_limit_per_s": OSCILLATION_MEAN_LIMIT_PER_S,
                       "command_detected": bool(cmd_peak is not None and cmd_peak > CHATTER_PEAK_LIMIT_PER_S),
                       "command_peak_reversals_per_s": cmd_peak,
                       "command_rate_threshold_deg_s": CHATTER_RATE_THRESHOLD_RAD_S * DEG_PER_RAD,
@@ -288,34 +508,52 @@ def rate_bound_warnings(values, surface_limits=None):
     return out
 
 
-def compute_metrics(table, scenario, status=None, surface_limits=None):
+def compute_metrics(table, scenario, status=None, surface_limits=None, twins=None):
     """All metrics of a run, thresholds judged, JSON-ready.
 
     Parameters
     ----------
     table : pandas.DataFrame
-        The run's time series (``time_s``, ``plant.*``, ``ref.*``, ...; radians).
+        The run's time series (``time_s``, ``plant.*``, ``ref.*``, ``nominal.*``, ...; radians).
     scenario : cosim.scenario.Scenario or None
         For the thresholds, the expected outcome and the airspeed command (trim airspeed) when the
         table has no ``ref.vtas_mps``.
     status : dict, optional
         ``{"status": "ok"|"diverged"|"failed", "reason": str, "time_s": float}`` from the loop.
     surface_limits : mapping, optional
-        Surface -> limits (``min_rad``, ``max_rad``, ``rate_limit_rad_s``) for the saturation fractions.
+        Surface -> limits (``min_rad``, ``max_rad``, ``rate_limit_rad_s``) as flown, for the
+        saturation fractions and the command authority.
+    twins : dict, optional
+        ``{"nominal": {status, reason, time_s}, ...}``: a fault-free twin that did not fly to the
+        end fails the run.
 
     Returns
     -------
     dict
         ``status``, ``reason``, ``status_time_s``, every name in ``METRIC_NAMES``, ``chatter``
-        (verdict per surface), ``warnings`` (sentences, see :func:`rate_bound_warnings`), ``thresholds`` ({limit, value, pass} each), ``passed`` (status ok and
-        every threshold met), ``expect`` and ``as_expected`` (``passed`` matches the scenario's expectation).
+        (verdict per surface), ``oscillation`` (signal -> sentence), ``warnings`` (sentences, see
+        :func:`rate_bound_warnings`), ``thresholds`` ({limit, value, pass, source} each, the
+        scenario's and the defaults it does not override), ``twin_healthy``, ``failure_reasons``
+        (sentences), ``passed`` (status ok, every threshold met, twin healthy), ``expect`` and
+        ``as_expected`` (``passed`` matches the scenario's expectation).
     """
     status = dict(status or {"status": "ok"})
     values = run_metrics(table, None if scenario is None else scenario.initial.vtas_mps)
+    windows = {}
     for s in SURFACES:
         values.update(surface_metrics(table, s, surface_limits))
-    thresholds = judge_thresholds(values, {} if scenario is None else scenario.threshold_map())
-    passed = status.get("status") == "ok" and all(j["pass"] for j in thresholds.values())
+    for prefix in ("", "nominal_"):
+        osc, found_in = oscillation_metrics(table, prefix)
+        values.update(osc)
+        windows.update(found_in)
+        values.update(authority_metrics(table, surface_limits, prefix))
+    thresholds = judge_thresholds(values, {} if scenario is None else scenario.threshold_map(),
+                                  DEFAULT_THRESHOLDS)
+    reasons = failure_reasons(status, thresholds, values, surface_limits, twins, windows)
+    nominal = (twins or {}).get("nominal")
+    twin_healthy = (not (isinstance(nominal, dict) and nominal.get("status", "ok") != "ok")
+                    and all(j["pass"] for n, j in thresholds.items() if n.startswith("nominal_")))
+    passed = status.get("status") == "ok" and all(j["pass"] for j in thresholds.values()) and twin_healthy
     expect = "pass" if scenario is None else scenario.expect
     t = _column(table, "time_s")
     out = {"status": status.get("status", "ok"), "reason": status.get("reason", ""),
@@ -323,8 +561,11 @@ def compute_metrics(table, scenario, status=None, surface_limits=None):
            "duration_flown_s": None if t is None else float(np.nanmax(t))}
     out.update(values)
     out["chatter"] = chatter_verdict(values, surface_limits)
+    out["oscillation"] = oscillation_summary(values, windows)
     out["warnings"] = rate_bound_warnings(values, surface_limits)
     out["thresholds"] = thresholds
+    out["twin_healthy"] = bool(twin_healthy)
+    out["failure_reasons"] = reasons
     out["passed"] = bool(passed)
     out["expect"] = expect
     out["as_expected"] = bool(passed == (expect == "pass"))

@@ -167,6 +167,10 @@ def _twin_columns(table, flight, prefix):
         values = np.full(n, np.nan)
         values[:m] = src[col].to_numpy()[:m]
         table[f"{prefix}.{name}"] = values
+    for surface in SURFACES:   # what its actuators were told, for its command-authority metrics
+        values = np.full(n, np.nan)
+        values[:m] = src[f"cmd.{surface}_rad"].to_numpy()[:m]
+        table[f"{prefix}.cmd_{surface}_rad"] = values
 
 
 #: Scenario fields the fault-free twin does not depend on: what the scenario is called and how it is
@@ -337,7 +341,8 @@ def measure_scenario(scenario, progress=None, design=None, reuse_twin=False):
     from cosim.metrics import compute_metrics
 
     flown = fly_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
-    metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"])
+    metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"],
+                              twins=flown["twins"])
     metrics["twins"] = flown["twins"]
     return flown, metrics
 
@@ -392,14 +397,21 @@ def summary_lines(result):
         return f"{name} = {v:.3f} {unit}" if isinstance(v, (int, float)) and math.isfinite(v) else f"{name} = n/a"
 
     lines = [f"status: {result.status}" + (f" ({result.reason})" if result.reason else "")]
+    lines.append(f"verdict: {'PASSED' if m.get('passed') else 'FAILED'}")
+    lines += [f"  FAILED: {text}" for text in m.get("failure_reasons", [])]
     lines += [f"  warning: {text}" for text in m.get("warnings", [])]
     for name, unit in (("fpa_max_error_deg", "deg"), ("fpa_rms_error_deg", "deg"),
                        ("fpa_max_dev_from_nominal_deg", "deg"), ("vtas_max_dev_mps", "m/s"),
                        ("max_abs_sigma", ""), ("lin_vs_nonlin_fpa_rms_deg", "deg")):
         lines.append("  " + fmt(name, unit).rstrip())
     for name, judged in m.get("thresholds", {}).items():
+        if judged.get("source") == "default" and judged.get("pass"):
+            continue               # the defaults met are counted below, not listed
         value = judged.get("value")
         shown = f"{value:.4g}" if isinstance(value, (int, float)) else "n/a"
         lines.append(f"  threshold {name}: {shown} <= {judged.get('limit')}: "
-                     f"{'pass' if judged.get('pass') else 'FAIL'}")
+                     f"{'pass' if judged.get('pass') else 'FAIL'} ({judged.get('source', 'scenario')})")
+    met = sum(1 for j in m.get("thresholds", {}).values() if j.get("source") == "default" and j.get("pass"))
+    if met:
+        lines.append(f"  {met} default limits met (oscillation, growth, command authority; scenarios/README.md)")
     return lines

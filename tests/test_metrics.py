@@ -52,7 +52,10 @@ def scenario(tmp_path, thresholds="", expect=""):
 
 def test_fpa_metrics_by_hand(tmp_path):
     table = smooth_flight()
-    m = compute_metrics(table, scenario(tmp_path), {"status": "ok"}, surface_limits=LIMITS)
+    # The table's stabilizer swings +-1.5 deg at 0.3 Hz for all 20 s: a sustained oscillation above the
+    # 1 deg default (see test_a_scenario_limit_replaces_the_default); this scenario allows 2 deg.
+    m = compute_metrics(table, scenario(tmp_path, "stabilizer_osc_amplitude_deg = 2.0"), {"status": "ok"},
+                        surface_limits=LIMITS)
     # plant - ref = 0.2 deg sin(2 pi t / 20) over exactly one period sampled at 120 Hz:
     # max = 0.2 deg, rms = 0.2 / sqrt(2) deg (the extra sample at t = 20 s adds one zero: n/(n+1)).
     n = len(table)
@@ -107,7 +110,8 @@ def test_without_limits_or_columns_the_metric_is_none_and_its_threshold_fails(tm
     m = compute_metrics(table, sc, {"status": "ok"})
     assert m["fpa_max_dev_from_nominal_deg"] is None
     assert m["stabilizer_rate_saturation_fraction"] is None
-    assert m["thresholds"]["fpa_max_dev_from_nominal_deg"] == {"limit": 0.5, "value": None, "pass": False}
+    assert m["thresholds"]["fpa_max_dev_from_nominal_deg"] == {"limit": 0.5, "value": None, "pass": False,
+                                                               "source": "scenario"}
     assert not m["passed"]
 
 
@@ -116,7 +120,8 @@ def test_thresholds_are_upper_limits_and_expected_failures_are_judged(tmp_path):
     m = compute_metrics(table, scenario(tmp_path, "fpa_max_error_deg = 0.3\nmax_abs_sigma = 0.001"),
                         {"status": "ok"}, LIMITS)
     assert m["thresholds"]["fpa_max_error_deg"]["pass"] is True
-    assert m["thresholds"]["max_abs_sigma"] == {"limit": 0.001, "value": pytest.approx(0.01), "pass": False}
+    assert m["thresholds"]["max_abs_sigma"] == {"limit": 0.001, "value": pytest.approx(0.01), "pass": False,
+                                                "source": "scenario"}
     assert not m["passed"] and not m["as_expected"]
     known = compute_metrics(table, scenario(tmp_path, "max_abs_sigma = 0.001", 'expect = "fail"\nreason = "r"'),
                             {"status": "ok"}, LIMITS)
@@ -203,7 +208,14 @@ def test_a_sustained_slow_limit_cycle_is_called_an_oscillation_not_chatter():
     t = table.time_s.to_numpy()
     table["plant.elevator_rad"] = 3 * RAD_PER_DEG * np.sin(2 * np.pi * 1.1 * t)
     m = compute_metrics(table, None, None, LIMITS)
-    v = m["chatter"]["elevator"]
-    assert v["oscillating"] and not v["detected"]
-    assert v["mean_reversals_per_s"] == pytest.approx(2.2, abs=0.1)      # 2 x 1.1 Hz
-    assert not m["chatter"]["stabilizer"]["oscillating"]                  # the 0.3 Hz manoeuvre is not
+    assert not m["chatter"]["elevator"]["detected"]
+    # Amplitude and frequency as made, to 1 %: a sine sampled at 120 Hz has its extrema within half
+    # a sample (0.004 s of a 0.91 s period) of the true ones.
+    assert m["elevator_osc_amplitude_deg"] == pytest.approx(3.0, rel=0.01)
+    assert m["elevator_osc_freq_hz"] == pytest.approx(1.1, rel=0.01)
+    assert abs(m["elevator_osc_growth"]) < 0.01                            # constant amplitude
+    assert m["stabilizer_osc_freq_hz"] == pytest.approx(0.3, rel=0.02)    # the 0.3 Hz swing, apart
+    assert not m["passed"]
+    assert any(r.startswith("elevator oscillates +-3 deg at 1.1 Hz") for r in m["failure_reasons"])
+
+
