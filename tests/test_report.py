@@ -96,11 +96,12 @@ def test_report_is_one_self_contained_page_with_figures_thresholds_and_provenanc
     assert "http://" not in page and "https://" not in page and "<script" not in page   # nothing fetched
     # Thresholds table: both rows, with their verdicts (sigma's 0.01 breaks its 0.001 limit).
     row = re.search(r"<tr><td>max_abs_sigma</td><td class='num'>([^<]+)</td><td class='num'>0.001</td>"
-                    r"<td class='fail'>FAIL</td></tr>", page)
+                    r"<td>scenario</td><td class='fail'>FAIL</td></tr>", page)
     assert row and float(row.group(1)) == pytest.approx(0.01, rel=1e-3)
-    assert re.search(r"<tr><td>fpa_max_dev_from_nominal_deg</td>.*?<td class='pass'>pass</td></tr>", page)
+    assert re.search(r"<tr><td>fpa_max_dev_from_nominal_deg</td>.*?<td>scenario</td><td class='pass'>pass</td></tr>",
+                     page)
     assert "FAILED" in page                                     # the verdict box says so
-    assert "No chatter." in page and "SUSTAINED OSCILLATION" not in page
+    assert "No chatter." in page and "Sustained oscillation beyond its limit" not in page
     assert scenario.hash in page and "abc123+dirty" in page and "1.3.3" in page
     assert "&lt;everything&gt;" in page                         # user text is escaped
 
@@ -139,5 +140,13 @@ def test_report_names_a_slow_limit_cycle_apart_from_chatter(tmp_path, scenario):
     out = tmp_path / "report.html"
     write_run_report(out, table, metrics, manifest_for(scenario))
     page = out.read_text()
-    assert "No chatter, but a sustained oscillation (limit cycle)." in page
-    assert re.search(r"elevator: <span class='pass'>no chatter</span>.*?<span class='fail'>SUSTAINED OSCILLATION</span>", page)
+    assert re.search(r"elevator: <span class='pass'>no chatter</span>", page)
+    # The windowed verdict names the oscillation, and the run fails for it: never "no oscillation".
+    assert "Sustained oscillation beyond its limit: the run fails for it." in page
+    assert "No sustained oscillation at the end of the run" not in page
+    # 1.1 Hz read at 60 Hz: a period of 54.5 samples, read to the sample (1.11 Hz).
+    assert re.search(r"elevator: <span class='fail'>oscillates \+-3 deg at 1.1\d* Hz", page)
+    assert not metrics["passed"] and "FAILED" in page
+    assert re.search(r"<li>elevator oscillates \+-3 deg at 1.1\d* Hz.*?amplitude limit \(default\)</li>", page)
+    assert re.search(r"<tr><td>elevator_osc_amplitude_deg</td><td class='num'>3</td>"
+                     r"<td class='num'>1</td><td>default</td><td class='fail'>FAIL</td></tr>", page)

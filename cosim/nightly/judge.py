@@ -7,8 +7,10 @@ Verdicts (``Verdict.status``):
 - ``pass``       flew, met every threshold, no regression against the baseline;
 - ``improved``   as pass, and at least one metric better than the baseline beyond its tolerance;
 - ``regressed``  met its thresholds but a metric or a golden series is worse than the baseline;
-- ``fail``       the run did not finish (diverged, failed, crashed), a threshold failed, or the
-                 time grid differs from the golden one (a changed grid cannot be compared);
+- ``fail``       the run did not finish (diverged, failed, crashed), the run's own verdict failed (a
+                 threshold of the scenario or a default limit: oscillation, growth, command beyond
+                 travel, unhealthy fault-free twin), or the time grid differs from the golden one (a
+                 changed grid cannot be compared);
 - ``xfail``      marked ``expect = "fail"`` (a known limit) and failed: passes the night;
 - ``fixed?``     marked ``expect = "fail"`` but passed: reported, does not fail the night.
 """
@@ -79,22 +81,33 @@ def _finite(value):
 
 
 def check_thresholds(flat_metrics, thresholds):
-    """Each threshold (metric -> upper limit) against the run's metrics.
+    """Each threshold (metric -> upper limit) against the run's metrics, judged by
+    :func:`cosim.metrics.judge_thresholds` (the one place thresholds are judged).
 
     A metric that is missing or not finite fails its threshold: a check that cannot be evaluated is not a
     pass.
     """
-    checks = []
-    for metric, limit in sorted((thresholds or {}).items()):
-        value = flat_metrics.get(metric)
-        passed = _finite(value) and value <= float(limit)
-        checks.append({"metric": metric, "limit": float(limit), "value": value, "passed": bool(passed)})
-    return checks
+    from cosim.metrics import judge_thresholds
+
+    judged = judge_thresholds({k: v if _finite(v) else None for k, v in flat_metrics.items()}, thresholds or {})
+    return [{"metric": name, "limit": j["limit"], "value": flat_metrics.get(name), "passed": j["pass"],
+             "source": j["source"]} for name, j in sorted(judged.items())]
+
+
+def _judged_by_run(metrics):
+    """The run's own verdict when its metrics carry one (``metrics.json`` of cosim.metrics: every
+    threshold judged, the scenario's and the defaults, ``failure_reasons``), else None."""
+    judged = metrics.get("thresholds")
+    if "passed" not in metrics or not isinstance(judged, dict) or "failure_reasons" not in metrics:
+        return None
+    checks = [{"metric": name, "limit": j.get("limit"), "value": j.get("value"), "passed": bool(j.get("pass")),
+               "source": j.get("source", "scenario")} for name, j in sorted(judged.items())]
+    return checks, list(metrics.get("failure_reasons") or []), bool(metrics["passed"])
 
 
 def _tolerance_for(metric, tolerances):
     tol = dict(DEFAULT_TOLERANCE)
-    if metric in EITHER_WAY:
+    if metric in EITHER_WAY or metric.endswith("_osc_freq_hz"):   # a frequency is neither better nor worse
         tol["better"] = "either"
     tol.update((tolerances or {}).get("default", {}))
     tol.update((tolerances or {}).get(metric, {}))
@@ -187,9 +200,12 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
     run_status, run_reason : str
         The run's own status (``ok``, ``diverged``, ``failed``, or ``error`` when the worker crashed).
     metrics : dict
-        The run's metrics (``metrics.json``); nested blocks are compared by dotted name.
+        The run's metrics (``metrics.json``); nested blocks are compared by dotted name. When they
+        carry the run's own verdict (``passed``, judged ``thresholds``, ``failure_reasons``: every run
+        written by cosim.metrics), that verdict is the night's, default limits included.
     thresholds : dict
-        The scenario's ``[thresholds]``: metric -> upper limit.
+        The scenario's ``[thresholds]``: metric -> upper limit; judged here only for metrics without
+        the run's verdict (a crashed run, hand-made metrics).
     expect : {"pass", "fail"}
     scenario_hash : str
     baseline : dict, optional
@@ -200,12 +216,21 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
     """
     flat = flatten_metrics(metrics)
     verdict = Verdict(name=name, status="pass")
-    verdict.thresholds = check_thresholds(flat, thresholds)
     own = []
     if run_status != "ok":
         own.append(f"run {run_status}: {run_reason}" if run_reason else f"run {run_status}")
-    own += [f"threshold {c['metric']} = {_fmt(c['value'])} exceeds its limit {c['limit']:g}"
-            for c in verdict.thresholds if not c["passed"]]
+    by_run = _judged_by_run(metrics or {})
+    if by_run is not None:
+        # The run judged itself (its scenario's thresholds, the default limits, the fault-free twin):
+        # the night takes that verdict rather than judging the scenario's thresholds a second time.
+        verdict.thresholds, reasons, passed = by_run
+        own += [r for r in reasons if not (run_status != "ok" and r.startswith(f"run {run_status}"))]
+        if not passed and not own:
+            own.append("the run's verdict is failed")
+    else:
+        verdict.thresholds = check_thresholds(flat, thresholds)
+        own += [f"threshold {c['metric']} = {_fmt(c['value'])} exceeds its limit {c['limit']:g}"
+                for c in verdict.thresholds if not c["passed"]]
 
     if expect == "fail":
         if own:

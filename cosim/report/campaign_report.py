@@ -4,8 +4,10 @@ Figures, for the report's ``x`` and ``y`` parameters and ``metric``:
 
 - the metric as a heat map over x × y (a grid), or a coloured scatter (a sample); with more than two
   parameters each cell shows the worst (largest) value over the others;
-- a verdict map: pass (flown, every threshold met), fail (diverged or a threshold missed), or run
-  failed (not flown to the end: crashed, lost worker);
+- a verdict map: pass (flown, every threshold met: the scenario's and the default limits on
+  oscillation, growth and command authority, fault-free twin healthy), fail (diverged, a threshold
+  or default limit missed, or an unhealthy twin: the run's own ``passed``), or run failed (not flown
+  to the end: crashed, lost worker); the failed runs' reasons in words;
 - with a single parameter, the metric against it.
 """
 
@@ -70,8 +72,9 @@ def write_campaign_report(path, table, campaign, manifest):
         else:
             figures.append((f"{metric} against {x}", _line_figure(table, x, values, metric)))
     if x in table.columns:
-        figures.append(("verdict map: pass (flown, every threshold met), fail (diverged or a threshold "
-                        "missed), run failed (crashed or worker lost)", _verdict_figure(table, x, y, verdict, campaign)))
+        figures.append(("verdict map: pass (flown, every threshold and default limit met, fault-free twin "
+                        "healthy), fail (diverged, a threshold or default limit missed, or the twin unhealthy), "
+                        "run failed (crashed or worker lost)", _verdict_figure(table, x, y, verdict, campaign)))
 
     counts = verdict.value_counts()
     parts = [f"<h1>Campaign {html.escape(str(campaign['name']))}</h1>",
@@ -85,6 +88,7 @@ def write_campaign_report(path, table, campaign, manifest):
     for title, png in figures:
         parts.append(f"<h2>{html.escape(title)}</h2><img alt='{html.escape(title)}' "
                      f"src='data:image/png;base64,{base64.b64encode(png).decode('ascii')}'>")
+    parts.append(_reasons_table(table[verdict == "fail"], campaign["keys"]))
     failed = table[verdict == "run failed"]
     if len(failed):
         parts.append("<h2>Failed runs</h2><table><tr><th>run</th>"
@@ -104,6 +108,34 @@ def write_campaign_report(path, table, campaign, manifest):
             f"{html.escape(str(campaign['name']))}</title><style>{style}</style></head><body>"
             + "\n".join(parts) + "</body></html>\n")
     write_text_atomic(path, text)
+
+
+def _reasons(row):
+    """The row's failure reasons (a JSON list in the row, as cosim.campaign.worker flattens it)."""
+    import json
+
+    text = row.get("failure_reasons")
+    if _missing(text):
+        return []
+    try:
+        value = json.loads(text) if isinstance(text, str) else list(text)
+    except ValueError:
+        return [str(text)]
+    return [str(v) for v in value] if isinstance(value, list) else [str(value)]
+
+
+def _reasons_table(failing, keys):
+    """The runs that flew and failed their verdict, each with why (the first 100)."""
+    if not len(failing):
+        return ""
+    rows = ["<h2>Runs that failed their verdict</h2><table><tr><th>run</th>"
+            + "".join(f"<th>{html.escape(k)}</th>" for k in keys) + "<th>why</th></tr>"]
+    for _, row in failing.head(100).iterrows():
+        why = "<br>".join(html.escape(r) for r in _reasons(row)) or html.escape(str(row.get("reason", "")))
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(row.get(c, '')))}</td>" for c in ["run_id", *keys])
+                    + f"<td>{why}</td></tr>")
+    rows.append("</table>")
+    return "".join(rows)
 
 
 def _map_figure(table, x, y, values, metric, campaign):

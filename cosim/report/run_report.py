@@ -1,6 +1,7 @@
 """A run's report.html: one self-contained page (figures embedded as base64 PNG), written atomically.
 
-Top to bottom: the verdict (status, thresholds, expectation), the chatter verdict in plain words, the
+Top to bottom: the verdict (status, thresholds and default limits, fault-free twin, expectation, the
+reasons it failed), the windowed oscillation and command-authority verdict, the chatter verdict, the
 figures (states and switching function, surface deflections, observer error, nonlinear vs linear,
 chatter evidence), every metric, and the provenance (scenario hash, git revision, versions, design).
 """
@@ -62,6 +63,7 @@ def render_run_report(table, metrics, manifest, design=None):
              f"<h1>{_e(name)}</h1>",
              f"<p><b>Verifies:</b> {_e(scenario.get('verifies', ''))}</p>",
              _verdict(metrics, scenario),
+             _oscillation_box(metrics),
              _chatter_box(metrics.get("chatter") or {}),
              "<h2>Thresholds</h2>", _thresholds_table(metrics.get("thresholds") or {})]
     plots = (
@@ -114,8 +116,8 @@ def _verdict(metrics, scenario):
     lines = [f"run status: <b>{_e(status)}</b>"
              + (f" — {_e(metrics.get('reason'))}" if metrics.get("reason") else "")
              + (f" (at t = {_fmt(metrics.get('status_time_s'))} s)" if status != "ok" else ""),
-             f"thresholds and status: <span class='{'pass' if passed else 'fail'}'>"
-             f"{'PASSED' if passed else 'FAILED'}</span>",
+             f"verdict (status, the scenario's thresholds, the default limits, the fault-free twin): "
+             f"<span class='{'pass' if passed else 'fail'}'>{'PASSED' if passed else 'FAILED'}</span>",
              f"expected: <b>{_e(expect)}</b>"
              + (f" — {_e(scenario.get('expect_reason'))}" if expect == "fail" and scenario.get("expect_reason") else ""),
              f"outcome as expected: <span class='{'pass' if as_expected else 'fail'}'>{_fmt(as_expected)}</span>"]
@@ -123,9 +125,53 @@ def _verdict(metrics, scenario):
     for twin, st in twins.items():
         if isinstance(st, dict) and st.get("status") != "ok":
             lines.append(f"<span class='fail'>{_e(twin)} flight: {_e(st.get('status'))}</span> {_e(st.get('reason', ''))}")
+    reasons = metrics.get("failure_reasons") or []
+    if reasons:
+        lines.append("failed because:<ul>" + "".join(f"<li>{_e(r)}</li>" for r in reasons) + "</ul>")
     lines += [f"<span class='fail'>warning:</span> {_e(text)}" for text in metrics.get("warnings", [])]
     ok = bool(as_expected)
     return f"<div class='box {'ok' if ok else 'bad'}'>" + "<br>".join(lines) + "</div>"
+
+
+def _oscillation_box(metrics):
+    """The windowed oscillation verdict: per signal, what was found at the end of the run (or not),
+    bad when any oscillation or command-authority limit failed, so the box can never say "no
+    oscillation" while the run fails for one."""
+    summary = metrics.get("oscillation") or {}
+    if not summary:
+        return "<div class='box bad'>Oscillation: not measured.</div>"
+    judged = metrics.get("thresholds") or {}
+    failing = [n for n, j in judged.items() if not j.get("pass")
+               and ("_osc_" in n or "_cmd_beyond_travel_" in n)]
+    lines = []
+    for sig, text in summary.items():
+        bad = any(n.startswith(sig + "_osc_") for n in failing)
+        cls = "fail" if bad else ("pass" if text == "no sustained oscillation" else "")
+        lines.append(f"{_e(sig)}: <span class='{cls}'>{_e(text)}</span>")
+    for prefix in ("", "nominal_"):
+        for surface in ("elevator", "stabilizer"):
+            frac = metrics.get(f"{prefix}{surface}_cmd_beyond_travel_fraction")
+            big = metrics.get(f"{prefix}{surface}_cmd_beyond_travel_max_deg")
+            bad = f"{prefix}{surface}_cmd_beyond_travel_fraction" in failing
+            shown = "n/a" if frac is None else f"{100 * frac:.1f} % of the flight, by up to {_fmt(big)} deg"
+            lines.append(f"{_e(prefix)}{_e(surface)} command beyond travel: "
+                         f"<span class='{'fail' if bad else 'pass'}'>{_e(shown)}</span>")
+    osc_failed = any("_osc_" in n for n in failing)
+    authority_failed = any("_cmd_beyond_travel_" in n for n in failing)
+    if osc_failed:
+        head = "<b>Sustained oscillation beyond its limit: the run fails for it.</b>"
+    elif any(text != "no sustained oscillation" for text in summary.values()):
+        head = "<b>A sustained oscillation within its limits.</b>"
+    else:
+        head = "<b>No sustained oscillation at the end of the run.</b>"
+    if authority_failed:
+        head += " <b>Commands beyond surface travel: the run fails for it.</b>"
+    note = ("<br><span class='muted'>Measured on detrended windows at the end of the run (the last 20 s, "
+            "40 s, ... and the whole run): four cycles of consistent period and swing, at any frequency the "
+            "window holds four cycles of, up to the controller's Nyquist rate; nominal_* is the fault-free "
+            "twin. Limits in the thresholds table (source default or scenario).</span>")
+    bad = osc_failed or authority_failed
+    return f"<div class='box {'bad' if bad else 'ok'}'>{head}<br>" + "<br>".join(lines) + note + "</div>"
 
 
 def _chatter_box(chatter):
@@ -135,40 +181,32 @@ def _chatter_box(chatter):
     def word(flag, text):
         return f"<span class='fail'>{text.upper()}</span>" if flag else f"<span class='pass'>no {text}</span>"
 
-    lines, any_chatter, any_oscillation = [], False, False
+    lines, any_chatter = [], False
     for surface, v in chatter.items():
         detected, cmd_detected = bool(v.get("detected")), bool(v.get("command_detected"))
-        oscillating = bool(v.get("oscillating"))
         any_chatter |= detected or cmd_detected
-        any_oscillation |= oscillating
         lines.append(
             f"{_e(surface)}: {word(detected, 'chatter')} — {_fmt(v.get('peak_reversals_per_s'))} rate reversals "
             f"per second in the worst {_fmt(v.get('window_s'))} s window (limit {_fmt(v.get('peak_limit_per_s'))}; "
             f"rates beyond ±{_fmt(v.get('rate_threshold_deg_s'))} deg/s); its command: "
-            f"{word(cmd_detected, 'chatter')} (peak {_fmt(v.get('command_peak_reversals_per_s'))}/s); "
-            f"{word(oscillating, 'sustained oscillation')} — {_fmt(v.get('mean_reversals_per_s'))}/s surface, "
-            f"{_fmt(v.get('command_mean_reversals_per_s'))}/s command over the whole run "
-            f"(limit {_fmt(v.get('oscillation_mean_limit_per_s'))})")
-    if any_chatter:
-        head = "<b>Chatter detected.</b>"
-    elif any_oscillation:
-        head = "<b>No chatter, but a sustained oscillation (limit cycle).</b>"
-    else:
-        head = "<b>No chatter.</b>"
+            f"{word(cmd_detected, 'chatter')} (peak {_fmt(v.get('command_peak_reversals_per_s'))}/s)")
+    head = "<b>Chatter detected.</b>" if any_chatter else "<b>No chatter.</b>"
     note = ("<br><span class='muted'>Counted: sign reversals of the rate of the surface (and of its command) "
-            "beyond the stated threshold; a sustained f Hz oscillation scores 2f.</span>")
-    bad = any_chatter or any_oscillation
-    return f"<div class='box {'bad' if bad else 'ok'}'>{head}<br>" + "<br>".join(lines) + note + "</div>"
+            "beyond the stated threshold; a sustained f Hz oscillation scores 2f. Slower oscillations: the "
+            "oscillation verdict above.</span>")
+    return f"<div class='box {'bad' if any_chatter else 'ok'}'>{head}<br>" + "<br>".join(lines) + note + "</div>"
 
 
 def _thresholds_table(thresholds):
     if not thresholds:
         return "<p class='muted'>The scenario sets no thresholds.</p>"
-    rows = ["<table><tr><th>metric</th><th>value</th><th>limit (≤)</th><th>result</th></tr>"]
-    for name, j in thresholds.items():
+    rows = ["<table><tr><th>metric</th><th>value</th><th>limit (≤)</th><th>source</th><th>result</th></tr>"]
+    # The scenario's own limits first, then the defaults (scenarios/README.md), failures first in each.
+    order = sorted(thresholds.items(), key=lambda kv: (kv[1].get("source") == "default", bool(kv[1].get("pass"))))
+    for name, j in order:
         ok = j.get("pass")
         rows.append(f"<tr><td>{_e(name)}</td><td class='num'>{_fmt(j.get('value'))}</td>"
-                    f"<td class='num'>{_fmt(j.get('limit'))}</td>"
+                    f"<td class='num'>{_fmt(j.get('limit'))}</td><td>{_e(j.get('source', 'scenario'))}</td>"
                     f"<td class='{'pass' if ok else 'fail'}'>{'pass' if ok else 'FAIL'}</td></tr>")
     rows.append("</table>")
     return "\n".join(rows)
