@@ -100,3 +100,23 @@ def test_nan_in_tonights_series_is_outside_the_tube():
 def test_either_way_metrics_regress_on_any_change():
     changes = compare_metrics({"altitude_change_m": 50.0}, {"altitude_change_m": 100.0})
     assert changes[0]["change"] == "regressed"
+
+
+def test_the_runs_own_verdict_is_the_nights_default_limits_included():
+    # metrics.json as cosim.metrics writes it: the scenario's thresholds met, a default limit failed.
+    metrics = {"status": "ok", "passed": False, "fpa_max_error_deg": 0.2, "elevator_osc_growth": 0.08,
+               "thresholds": {"fpa_max_error_deg": {"limit": 0.5, "value": 0.2, "pass": True, "source": "scenario"},
+                              "elevator_osc_growth": {"limit": 0.05, "value": 0.08, "pass": False,
+                                                      "source": "default"}},
+               "failure_reasons": ["elevator oscillates +-6.4 deg at 0.48 Hz, growing 8 % a cycle: above the "
+                                   "5 % a cycle growth limit (default)"]}
+    v = judge("s", "ok", "", metrics, {"fpa_max_error_deg": 0.5})
+    assert v.status == "fail" and v.reasons == metrics["failure_reasons"]
+    assert {c["metric"]: c["source"] for c in v.thresholds} == {"fpa_max_error_deg": "scenario",
+                                                                "elevator_osc_growth": "default"}
+    # A known limit failing for the default is an expected failure, not news.
+    assert judge("s", "ok", "", metrics, {}, expect="fail").status == "xfail"
+    # The run status is said once, not twice, when the run's reasons repeat it.
+    lost = dict(metrics, failure_reasons=["run diverged: stall at 44 s"] + metrics["failure_reasons"])
+    v = judge("s", "diverged", "stall at 44 s", lost, {})
+    assert v.reasons[0] == "run diverged: stall at 44 s" and len(v.reasons) == 2
