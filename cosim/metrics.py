@@ -264,7 +264,7 @@ def _rate_hz(t):
     return float(1.0 / np.median(steps)) if steps.size else None
 
 
-def _osc_signal(table, sig, prefix):
+def oscillation_signal(table, sig, prefix):
     """The signal ``sig`` of :data:`OSC_SIGNALS` in its unit (deg, deg/s), from the airframe's columns
     (``prefix`` "") or the fault-free twin's ("nominal_"), or None."""
     block = "nominal" if prefix else "plant"
@@ -293,7 +293,7 @@ def oscillation_metrics(table, prefix=""):
     for sig, (unit, limit, _) in OSC_SIGNALS.items():
         keys = (f"{prefix}{sig}_osc_amplitude_{unit}", f"{prefix}{sig}_osc_freq_hz", f"{prefix}{sig}_osc_growth")
         out.update(dict.fromkeys(keys))
-        x = _osc_signal(table, sig, prefix)
+        x = oscillation_signal(table, sig, prefix)
         if x is None or rate is None:
             continue
         found = sustained_oscillation(x, rate, OSC_FLOOR_FRACTION * limit)

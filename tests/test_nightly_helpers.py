@@ -23,6 +23,11 @@ name = "{name}"
 verifies = "nightly test case {name}"
 duration_s = {DURATION_S}
 {expect_lines}
+# The paper cases' fast stabilizer: with the airframe's 1 deg/s one this flight limit-cycles (elevator
+# +-1.4 deg at 0.8 Hz) and the default oscillation limits fail it; a "clean" case must be clean.
+[actuators.stabilizer]
+rate_limit_deg_s = 15.0
+
 [controller]
 gains = "paper"
 

@@ -90,7 +90,7 @@ def test_report_is_one_self_contained_page_with_figures_thresholds_and_provenanc
     assert [p.name for p in out.parent.iterdir()] == ["report.html"]     # no temporary file left behind
     page = out.read_text()
     images = pngs(page)
-    assert len(images) == 5                                      # states, surfaces, observer, linear, chatter
+    assert len(images) == 6                              # states, surfaces, observer, linear, oscillation, chatter
     assert all(img.shape[0] > 200 and img.shape[1] > 400 for img in images)
     assert "could not be drawn" not in page
     assert "http://" not in page and "https://" not in page and "<script" not in page   # nothing fetched
@@ -118,7 +118,7 @@ def test_report_states_chatter_plainly(tmp_path, scenario):
     # The synthetic elevator follows the stabilizer (-2.2 x), so it chatters too: the page says what the metric says.
     assert metrics["chatter"]["elevator"]["detected"]
     assert re.search(r"elevator: <span class='fail'>CHATTER</span>", page)
-    assert len(pngs(page)) == 5
+    assert len(pngs(page)) == 6
 
 
 def test_report_of_a_short_diverged_run_with_missing_columns(tmp_path, scenario):
@@ -128,7 +128,7 @@ def test_report_of_a_short_diverged_run_with_missing_columns(tmp_path, scenario)
     out = tmp_path / "report.html"
     write_run_report(out, table, metrics, manifest_for(scenario))
     page = out.read_text()
-    assert "could not be drawn" not in page and len(pngs(page)) == 5
+    assert "could not be drawn" not in page and len(pngs(page)) == 6
     assert "diverged" in page and "alpha above 20 deg" in page
 
 

@@ -2,7 +2,7 @@
 
 Like the seed paper's figures: states and switching function (Figures 2a, 3a), control-surface
 deflections commanded vs actual (2b, 3b), observer error (Figure 1); plus the nonlinear-versus-linear
-overlays and the chatter evidence. Angles are shown in degrees; the table holds radians. A column the
+overlays, the oscillation evidence and the chatter evidence. Angles are shown in degrees; the table holds radians. A column the
 table does not have is left out of its panel.
 """
 
@@ -16,7 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cosim.metrics import CHATTER_RATE_THRESHOLD_RAD_S, CHATTER_WINDOW_S, chatter_reversals  # noqa: E402
+from cosim.metrics import (CHATTER_RATE_THRESHOLD_RAD_S, CHATTER_WINDOW_S, OSC_FLOOR_FRACTION,  # noqa: E402
+                           OSC_SIGNALS, chatter_reversals, oscillation_signal)
+from cosim.oscillation import sustained_oscillation  # noqa: E402
 from cosim.plants.interface import SURFACES
 from cosim.units import DEG_PER_RAD, RAD_PER_DEG  # noqa: E402
 
@@ -248,5 +250,42 @@ def chatter_figure(table, chatter):
         _finish(ax_zoom, f"{surface} (deg)", legend=True)
         ax_zoom.set_xlabel("time (s)")
     fig.suptitle("Chatter check: sign reversals of the surface rate beyond the dotted threshold")
+    fig.tight_layout()
+    return fig
+
+
+#: The oscillation figure shows at least the last 20 s (the shortest window the measure tries).
+OSC_FIGURE_MIN_S = 20.0
+
+
+def oscillation_figure(table, metrics):
+    """Per oscillation signal (FPA error, q, each surface and command): the end of the run, airframe
+    and fault-free twin, over the window the measure found an oscillation in (at least the last
+    ``OSC_FIGURE_MIN_S``), titled with the verdict's sentence, red where a limit failed.
+
+    ``metrics``: the run's metrics (``oscillation`` sentences, ``thresholds``, ``<signal>_osc_*``).
+    """
+    summary = (metrics or {}).get("oscillation") or {}
+    judged = (metrics or {}).get("thresholds") or {}
+    t = _time(table)
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    for ax, (sig, (unit, limit, _)) in zip(axes.ravel(), OSC_SIGNALS.items()):
+        text = summary.get(sig, "not measured")
+        span = OSC_FIGURE_MIN_S
+        x = oscillation_signal(table, sig, "")
+        if x is not None and len(t) > 2:
+            found = sustained_oscillation(x, 1.0 / float(np.median(np.diff(t))), OSC_FLOOR_FRACTION * limit)
+            span = max(span, found.window_s) if found is not None else span
+        shown = t >= (t[-1] - span if len(t) else 0.0)
+        for prefix, source in (("", "plant"), ("nominal_", "nominal")):
+            x = oscillation_signal(table, sig, prefix)
+            if x is not None:
+                ax.plot(t[shown], x[shown], color=COLOURS[source], lw=0.8, label=LABELS[source])
+        bad = any(not judged[n]["pass"] for n in judged if n.startswith(sig + "_osc_"))
+        ax.set_title(f"{sig}: {text}", fontsize=8, color="C3" if bad else "k")
+        _finish(ax, f"{sig} ({'deg/s' if unit == 'deg_s' else 'deg'})", legend=sig == "fpa_error")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle("Oscillation check: the end of the run, where a sustained oscillation is measured")
     fig.tight_layout()
     return fig

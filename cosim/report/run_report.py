@@ -3,7 +3,7 @@
 Top to bottom: the verdict (status, thresholds and default limits, fault-free twin, expectation, the
 reasons it failed), the windowed oscillation and command-authority verdict, the chatter verdict, the
 figures (states and switching function, surface deflections, observer error, nonlinear vs linear,
-chatter evidence), every metric, and the provenance (scenario hash, git revision, versions, design).
+oscillation evidence, chatter evidence), every metric, and the provenance (scenario hash, git revision, versions, design).
 """
 
 from __future__ import annotations
@@ -76,6 +76,8 @@ def render_run_report(table, metrics, manifest, design=None):
          "lock-step: the paper's linear model driven by the airframe's surface positions and EPR; "
          "closed loop: the same controller and faults on the linear model; fault-free twin: the airframe "
          "without the faults", lambda: figures.linear_figure(table)),
+        ("Oscillation evidence", "the end of the run, airframe and fault-free twin, per signal the "
+         "oscillation verdict measures", lambda: figures.oscillation_figure(table, metrics)),
         ("Chatter evidence", "surface rate and the densest window of rate reversals",
          lambda: figures.chatter_figure(table, metrics.get("chatter"))),
     )
