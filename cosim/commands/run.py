@@ -1,7 +1,7 @@
 """``python -m cosim run SCENARIO.toml [--out DIR] [--no-report]``: fly one scenario, write its folder.
 
-Exit status: 0 when the run is ok and every threshold is met, 1 when a threshold fails or the run
-diverged/failed (a scenario marked ``expect = "fail"`` is reported the same way; the nightly suite
+Exit status: 0 when the run passed (ok, every threshold of the scenario and every default limit met,
+fault-free twin healthy; the summary prints why it did not), 1 when it did not (a scenario marked ``expect = "fail"`` is reported the same way; the nightly suite
 judges the expectation), 2 on bad input (nothing written).
 """
 
