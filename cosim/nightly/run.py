@@ -208,7 +208,9 @@ def _write_outputs(out_dir, store, entries, changes, sweep=None, accepted=None):
     from cosim.report.nightly_index import write_index
 
     trends = store.call("trends", default=[])
-    baselines = store.call("baselines", default=[]) if accepted is None else accepted
+    # The history's acceptance records, then the baseline judged against as its baseline.json says
+    # (a fresh clone's history has no record of the committed baseline); the index shows the last.
+    baselines = store.call("baselines", default=[]) + list(accepted or [])
     night = store.night()
     failing = [e for e in entries if e["status"] not in PASSING]
     summary = {

@@ -200,8 +200,10 @@ def render_index(summary, trends, baselines=()):
     scenarios = summary["scenarios"]
     banner = ""
     if night["state"] != "complete":
-        banner = (f'<p class="banner">PARTIAL NIGHT: {_e(night.get("note"))}. Its results are kept in the history '
-                  "but excluded from the trends.</p>")
+        kept = ("The history could not be written: this night's results are in its run folders and summary.json"
+                if summary.get("history_error") else
+                "Its results are kept in the history but excluded from the trends")
+        banner = f'<p class="banner">PARTIAL NIGHT: {_e(night.get("note"))}. {kept}.</p>'
     base = [b for b in baselines if b["name"] == night.get("baseline")]
     base_text = ("no baseline accepted yet: scenarios judged on their thresholds only" if not base else
                  f"baseline “{_e(base[-1]['name'])}” accepted {_e(base[-1]['accepted_at'])}"
