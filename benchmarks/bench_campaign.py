@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_campaign.py [--duration-s S] [--json PATH]
 
-The measurement of ``python -m cosim bench`` (:func:`cosim.bench.campaign_efficiency_2w`: the
+The measurement of ``python -m cosim bench`` (:func:`cosim.measure.bench.campaign_efficiency_2w`: the
 runaway-envelope campaign on 1, 2, 2, 1 workers, pooled per count), with a flight duration of your
 choice: longer flights show how the end-to-end efficiency, worker start-up included, approaches the
 steady-state one. Also printed: the mean wall and CPU seconds per run (when the CPU per run stays put
@@ -16,9 +16,9 @@ import os
 import sys
 from pathlib import Path
 
-from cosim.bench import campaign_efficiency_2w
-from cosim.outputs import write_json_atomic
-from cosim.provenance import machine, stamp
+from cosim.measure.bench import campaign_efficiency_2w
+from cosim.infra.outputs import write_json_atomic
+from cosim.infra.provenance import machine, stamp
 
 
 def main(argv=None):

@@ -33,7 +33,7 @@ from cosim.design import build_design
 from cosim.design.lmi import Synthesis
 from cosim.design.model import augment, design_coordinates, load_design_model, to_design
 from cosim.design.uio import gain_G, normalise_E
-from cosim.provenance import machine, stamp
+from cosim.infra.provenance import machine, stamp
 
 
 def _median_s(fn, repeats):

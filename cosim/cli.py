@@ -9,7 +9,7 @@ import importlib
 import importlib.util
 import sys
 
-from cosim.errors import InputError
+from cosim.infra.errors import InputError
 
 #: name -> one-line help. The module ``cosim.commands.<name>`` implements it.
 COMMANDS = {

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from cosim.errors import InputError, TrimError
+from cosim.infra.errors import InputError, TrimError
 from cosim.plants import actuators as act
 from cosim.plants.jsbsim_plant import INTEGRATORS, OUTPUT_NAMES, JSBSimPlant
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 
 IDX = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 RATE_HZ = 120

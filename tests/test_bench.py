@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from cosim import bench
+from cosim.measure import bench
 from cosim.cli import main as cli_main
 
 FIGURES = ("bare_steps_per_s", "cosim_steps_per_s", "ratio", "run_wall_s", "design_s",

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim import bench
-from cosim.controller import Controller
-from cosim.runner import controller_mode, fly_scenario, load_design
+from cosim.measure import bench
+from cosim.controllers.ism_uio import Controller
+from cosim.runs.runner import controller_mode, fly_scenario, load_design
 
 
 @pytest.fixture(scope="module")

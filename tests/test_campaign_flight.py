@@ -19,7 +19,7 @@ import pytest
 
 from cosim import PROJECT_ROOT
 from cosim.campaign.run import run_campaign
-from cosim.campaign.spec import load_campaign
+from cosim.config.campaign import load_campaign
 from cosim.campaign.worker import execute_run, make_task, without_execution_columns
 
 BASE = PROJECT_ROOT / "campaigns" / "base" / "stabilizer_runaway.toml"

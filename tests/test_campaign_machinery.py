@@ -16,10 +16,10 @@ import pytest
 
 from cosim import PROJECT_ROOT
 from cosim.campaign.run import run_campaign
-from cosim.campaign.spec import load_campaign
+from cosim.config.campaign import load_campaign
 from cosim.campaign.worker import without_execution_columns, base_row
-from cosim.parallel import worker_id
-from cosim.scenario import load_scenario
+from cosim.infra.parallel import worker_id
+from cosim.config.scenario import load_scenario
 
 CAMPAIGN = PROJECT_ROOT / "campaigns" / "runaway_envelope.toml"
 CRASH_AT = {"faults[0].rate_deg_s": 0.5, "faults[0].start_s": 5.0}
@@ -121,7 +121,7 @@ def test_report_is_self_contained(campaign, tmp_path):
 
 def test_unreachable_scheduler_is_bad_input():
     from cosim.campaign.executors import DaskExecutor
-    from cosim.errors import InputError
+    from cosim.infra.errors import InputError
 
     # Port 9 (discard) on loopback has no scheduler; 1 s is plenty to be refused there.
     with pytest.raises(InputError) as info:

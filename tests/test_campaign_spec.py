@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from cosim import PROJECT_ROOT
-from cosim.campaign.spec import load_campaign, run_id
-from cosim.errors import ScenarioError
+from cosim.config.campaign import load_campaign, run_id
+from cosim.infra.errors import ScenarioError
 
 BASE = PROJECT_ROOT / "campaigns" / "base" / "stabilizer_runaway.toml"
 

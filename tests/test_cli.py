@@ -5,7 +5,7 @@ import sys
 
 from cosim import PROJECT_ROOT
 from cosim.cli import main
-from cosim.errors import ScenarioError
+from cosim.infra.errors import ScenarioError
 
 
 def test_help_lists_subcommands():
@@ -28,7 +28,7 @@ def test_trim_error_carries_file_and_key_and_survives_pickling():
     """Worker processes send errors back pickled: the parts must come back, not a TypeError."""
     import pickle
 
-    from cosim.errors import InputError, TrimError
+    from cosim.infra.errors import InputError, TrimError
 
     plain = TrimError("b747_ftc at 263000 kg: JSBSim trim did not converge")
     assert str(plain) == "b747_ftc at 263000 kg: JSBSim trim did not converge"   # the plant's: no file yet

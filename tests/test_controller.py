@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.controller import Controller
+from cosim.controllers.ism_uio import Controller
 from cosim.design import build_design
 
 RATE_HZ = 60

@@ -350,7 +350,7 @@ def test_uncontrollable_pair_fails_A1(plant):
     from types import SimpleNamespace
 
     from cosim.design.assumptions import check_assumptions
-    from cosim.errors import DesignModelError
+    from cosim.infra.errors import DesignModelError
 
     _, _, _, dp = plant
     bad = SimpleNamespace(A=dp.A, B=dp.B, C=dp.C, B_v=np.zeros_like(dp.B_v))

@@ -10,10 +10,10 @@ from collections import namedtuple
 import numpy as np
 import pytest
 
-from cosim.errors import ScenarioError
-from cosim.faults import JAM_REACHED_TOL_RAD, FaultHooks
-from cosim.scenario import FaultSpec, load_scenario
-from cosim.units import RAD_PER_DEG
+from cosim.infra.errors import ScenarioError
+from cosim.sim.faults import JAM_REACHED_TOL_RAD, FaultHooks
+from cosim.config.scenario import FaultSpec, load_scenario
+from cosim.infra.units import RAD_PER_DEG
 
 Limits = namedtuple("Limits", "min_rad max_rad rate_limit_rad_s lag_s")
 DT = 1.0 / 60.0

@@ -101,7 +101,7 @@ def test_a_damaged_history_is_refused_up_front_and_left_as_it_was(real_night, tm
 
 
 def test_a_sound_history_passes_the_check_and_a_foreign_database_is_refused(real_night, tmp_path):
-    from cosim.errors import InputError
+    from cosim.infra.errors import InputError
     from cosim.nightly.history import check_history
 
     check_history(real_night["history"])          # the real night's file is sound

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main as cli_main
-from cosim.linearize import (INPUT_NAMES, STATE_NAMES, compare, entry_ok, linearize_plant, modes,
+from cosim.analysis.linearize import (INPUT_NAMES, STATE_NAMES, compare, entry_ok, linearize_plant, modes,
                              paper_model)
 from cosim.plants.jsbsim_plant import JSBSimPlant
 
@@ -51,7 +51,7 @@ def test_modes_and_thrust_within_tolerance(calibrated, paper):
 
 def test_two_step_sizes_agree(calibrated):
     lin, _ = calibrated
-    # central differences at h and h/2: the band is explained in cosim.linearize
+    # central differences at h and h/2: the band is explained in cosim.analysis.linearize
     assert lin.consistent, lin.step_discrepancy
     assert np.allclose(lin.A, lin.A_half, rtol=1e-4, atol=1e-5)
     assert np.allclose(lin.B, lin.B_half, rtol=1e-4, atol=1e-5)

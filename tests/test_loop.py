@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cosim.controller import Controller
-from cosim.loop import Monitor, fly
+from cosim.controllers.ism_uio import Controller
+from cosim.sim.loop import Monitor, fly
 from cosim.plants.linear_plant import LinearPlant
 
 TRIM = SimpleNamespace(mass_kg=263000.0, vtas_mps=92.6, altitude_m=600.0, alpha_rad=0.07, theta_rad=0.07,
@@ -175,8 +175,8 @@ def test_noise_is_seeded(design):
 def test_aerodynamic_faults_reach_the_lockstep_model(design, spec):
     """Effectiveness and damage change the aerodynamics, which positions do not carry: the lock-step
     model gets them too, so driven by a linear plant with the same fault it stays exact."""
-    from cosim.faults import FaultHooks
-    from cosim.scenario import FaultSpec
+    from cosim.sim.faults import FaultHooks
+    from cosim.config.scenario import FaultSpec
 
     faults = FaultHooks([FaultSpec(**spec)])
     plant = _plant(design)
@@ -192,8 +192,8 @@ def test_loop_commands_equal_the_plain_controller_step(design, mode):
     """The loop's allocation-free path (Controller.stepper, state kept inside the controller) gives
     the numbers of the plain ``Controller.step`` recursion on the recorded inputs, with noise, two
     plant frames per tick, and a fault overriding a command (which must not disturb the state)."""
-    from cosim.faults import FaultHooks
-    from cosim.scenario import FaultSpec
+    from cosim.sim.faults import FaultHooks
+    from cosim.config.scenario import FaultSpec
 
     ctrl_rate, plant_rate = 60, 120
     noise = SimpleNamespace(enabled=True, seed=11, q_rad_s=1e-4, vtas_mps=0.05, theta_rad=1e-4)
@@ -281,7 +281,7 @@ def test_a_replaced_monitor_check_is_asked_every_tick(design, monkeypatch):
 
 
 def test_recorder_staging_row_and_internal_columns():
-    from cosim.record import Recorder
+    from cosim.sim.record import Recorder
 
     rec = Recorder(3)
     a = rec.group("a", ["x", "y"])

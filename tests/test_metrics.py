@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.metrics import (CHATTER_PEAK_LIMIT_PER_S, METRIC_NAMES, chatter_measure, compute_metrics)
-from cosim.scenario import load_scenario
-from cosim.units import RAD_PER_DEG
+from cosim.analysis.metrics import (CHATTER_PEAK_LIMIT_PER_S, METRIC_NAMES, chatter_measure, compute_metrics)
+from cosim.config.scenario import load_scenario
+from cosim.infra.units import RAD_PER_DEG
 
 Limits = namedtuple("Limits", "min_rad max_rad rate_limit_rad_s lag_s")
 LIMITS = {"elevator": Limits(-25 * RAD_PER_DEG, 15 * RAD_PER_DEG, 40 * RAD_PER_DEG, 0.05),

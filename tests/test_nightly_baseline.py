@@ -22,7 +22,7 @@ from cosim import PROJECT_ROOT
 from cosim.nightly.baseline import BASELINE_ROOT, GOLDEN_EVERY, golden_rows, load_baseline
 from cosim.nightly.judge import DEFAULT_TUBES, compare_golden
 from cosim.nightly.run import discover
-from cosim.scenario import load_scenario
+from cosim.config.scenario import load_scenario
 from test_nightly_helpers import cosim, summary
 
 COMMITTED = BASELINE_ROOT / "default"

@@ -17,7 +17,7 @@ import pytest
 
 from cosim import PROJECT_ROOT
 from cosim.nightly.history import History
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 from test_nightly_helpers import cosim, summary, write_scenario
 
 GENEROUS = {"fpa_max_error_deg": 5.0}      # a 1 deg step tracked within 5 deg: met by any flight that holds

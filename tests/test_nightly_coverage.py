@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from cosim.nightly.coverage import fault_coverage, fault_k
-from cosim.scenario import FaultSpec
+from cosim.analysis.coverage import fault_coverage, fault_k
+from cosim.config.scenario import FaultSpec
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.nightly.judge import PASSING, compare_golden, compare_metrics, judge
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 
 RATE_HZ = 120
 
@@ -103,7 +103,7 @@ def test_either_way_metrics_regress_on_any_change():
 
 
 def test_the_runs_own_verdict_is_the_nights_default_limits_included():
-    # metrics.json as cosim.metrics writes it: the scenario's thresholds met, a default limit failed.
+    # metrics.json as cosim.analysis.metrics writes it: the scenario's thresholds met, a default limit failed.
     metrics = {"status": "ok", "passed": False, "fpa_max_error_deg": 0.2, "elevator_osc_growth": 0.08,
                "thresholds": {"fpa_max_error_deg": {"limit": 0.5, "value": 0.2, "pass": True, "source": "scenario"},
                               "elevator_osc_growth": {"limit": 0.05, "value": 0.08, "pass": False,

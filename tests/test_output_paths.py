@@ -19,11 +19,11 @@ import time
 import pytest
 
 from cosim import PROJECT_ROOT
-from cosim.errors import ScenarioError
-from cosim.outputs import (_host_tag, atomic_folder, atomic_path, clean_stale, exchange_paths, is_output,
+from cosim.infra.errors import ScenarioError
+from cosim.infra.outputs import (_host_tag, atomic_folder, atomic_path, clean_stale, exchange_paths, is_output,
                            swap_folder)
-from cosim.runner import default_run_dir
-from cosim.scenario import load_scenario
+from cosim.runs.runner import default_run_dir
+from cosim.config.scenario import load_scenario
 
 SCEN = PROJECT_ROOT / "scenarios"
 #: A run takes ~5 s alone and ~15 s with its report on this 2-core machine; under the load of a full

@@ -1,4 +1,4 @@
-"""cosim.parallel: every task yields one outcome; a raising task or a dying worker is a failure, not a crash.
+"""cosim.infra.parallel: every task yields one outcome; a raising task or a dying worker is a failure, not a crash.
 
 Budget: ~10 s (worker processes are spawned, which costs about a second each on this machine).
 """
@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from cosim.parallel import TaskOutcome, WorkerPool, map_tasks
+from cosim.infra.parallel import TaskOutcome, WorkerPool, map_tasks
 
 
 def square(x):

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from cosim.references import FpaReference, paper_fpa_series, peak_rate_per_unit_step, reference_series
-from cosim.scenario import FpaStep, ReferenceSpec
-from cosim.units import RAD_PER_DEG
+from cosim.sim.references import FpaReference, paper_fpa_series, peak_rate_per_unit_step, reference_series
+from cosim.config.scenario import FpaStep, ReferenceSpec
+from cosim.infra.units import RAD_PER_DEG
 
 TAU = 2.0
 STEP_RAD = 3.0 * RAD_PER_DEG

@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.metrics import compute_metrics
+from cosim.analysis.metrics import compute_metrics
 from cosim.report.run_report import write_run_report
-from cosim.scenario import load_scenario
-from cosim.units import RAD_PER_DEG
+from cosim.config.scenario import load_scenario
+from cosim.infra.units import RAD_PER_DEG
 
 LIMITS = {"elevator": {"min_rad": -25 * RAD_PER_DEG, "max_rad": 15 * RAD_PER_DEG,
                        "rate_limit_rad_s": 40 * RAD_PER_DEG, "lag_s": 0.05},

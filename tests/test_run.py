@@ -17,10 +17,10 @@ import pandas as pd
 import pytest
 
 from cosim import PROJECT_ROOT
-from cosim.metrics import compute_metrics
-from cosim.runner import fly_scenario, run_scenario
-from cosim.scenario import load_scenario
-from cosim.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.analysis.metrics import compute_metrics
+from cosim.runs.runner import fly_scenario, run_scenario
+from cosim.config.scenario import load_scenario
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 
 SCEN = PROJECT_ROOT / "scenarios"
 
@@ -230,10 +230,10 @@ def test_diverged_run_keeps_its_folder_and_exits_1(tmp_path):
 
 
 def test_interrupted_run_leaves_no_folder(tmp_path, monkeypatch):
-    import cosim.loop
+    import cosim.sim.loop
 
     calls = {"n": 0}
-    real_check = cosim.loop.Monitor.check
+    real_check = cosim.sim.loop.Monitor.check
 
     def interrupt_midway(self, outputs, commands):
         calls["n"] += 1
@@ -241,7 +241,7 @@ def test_interrupted_run_leaves_no_folder(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real_check(self, outputs, commands)
 
-    monkeypatch.setattr(cosim.loop.Monitor, "check", interrupt_midway)
+    monkeypatch.setattr(cosim.sim.loop.Monitor, "check", interrupt_midway)
     scenario = load_scenario(SCEN / "stab_runaway.toml", overrides=SHARED)
     runs = tmp_path / "runs"
     with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):

@@ -5,9 +5,9 @@ import json
 import pytest
 
 from cosim import PROJECT_ROOT
-from cosim.errors import ScenarioError
-from cosim.metrics import METRIC_NAMES
-from cosim.scenario import FpaStep, load_scenario
+from cosim.infra.errors import ScenarioError
+from cosim.analysis.metrics import METRIC_NAMES
+from cosim.config.scenario import FpaStep, load_scenario
 
 BASE = """
 [scenario]
@@ -337,7 +337,7 @@ BOUNDED_KEYS = {
 
 @pytest.mark.parametrize("key", sorted(BOUNDED_KEYS))
 def test_each_bound_refuses_just_outside_with_its_reason(tmp_path, key):
-    from cosim.scenario import BOUNDS
+    from cosim.config.scenario import BOUNDS
 
     bound = BOUNDS[BOUNDED_KEYS[key]]
     path = write(tmp_path, BASE)
@@ -355,9 +355,9 @@ def test_each_bound_refuses_just_outside_with_its_reason(tmp_path, key):
 
 def test_bounds_match_the_run_monitor(tmp_path):
     """A run starting outside the monitor's envelope would be stopped at t = 0: the loader's bounds
-    on the initial condition are the monitor's limits (cosim/loop.py)."""
-    from cosim.loop import Monitor
-    from cosim.scenario import BOUNDS
+    on the initial condition are the monitor's limits (cosim/sim/loop.py)."""
+    from cosim.sim.loop import Monitor
+    from cosim.config.scenario import BOUNDS
 
     monitor = Monitor()
     assert BOUNDS["initial.vtas_mps"].high == monitor.vtas_max_mps and BOUNDS["initial.vtas_mps"].high_open
@@ -399,7 +399,7 @@ def test_prefilter_tau_at_least_one_controller_period(tmp_path):
 
 def test_turbulence_severity_agrees_with_the_airframe(tmp_path):
     """The loader and JSBSimPlant._check_turbulence accept the same severities, 1..7."""
-    from cosim.errors import InputError
+    from cosim.infra.errors import InputError
     from cosim.plants.jsbsim_plant import JSBSimPlant
 
     text = BASE + '\n[turbulence]\nkind = "milspec"\nseed = 1\nseverity = 0\n'
@@ -413,7 +413,7 @@ def test_turbulence_severity_agrees_with_the_airframe(tmp_path):
 
 
 def test_memory_estimate_follows_the_recorder_layout(tmp_path):
-    from cosim.scenario import estimate_run_bytes
+    from cosim.config.scenario import estimate_run_bytes
 
     path = write(tmp_path, BASE)
     short, long = (estimate_run_bytes(load_scenario(path, {"scenario.duration_s": d})) for d in (20.0, 200.0))
@@ -426,7 +426,7 @@ def test_memory_estimate_follows_the_recorder_layout(tmp_path):
 
 
 def test_run_larger_than_memory_is_refused(tmp_path):
-    from cosim.scenario import RUN_MEMORY_FRACTION, estimate_run_bytes, physical_memory_bytes
+    from cosim.config.scenario import RUN_MEMORY_FRACTION, estimate_run_bytes, physical_memory_bytes
 
     overrides = {"scenario.duration_s": 54000.0, "timing.plant_rate_hz": 1200, "timing.controller_rate_hz": 1200}
     total = physical_memory_bytes()

@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.units import DEG_PER_RAD, RAD_PER_DEG
-from cosim.validity import DEFAULT_BANDS, departure, flight_condition, validity_envelope
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.analysis.validity import DEFAULT_BANDS, departure, flight_condition, validity_envelope
 
 RATE_HZ = 120
 

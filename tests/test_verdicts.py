@@ -3,7 +3,7 @@ beyond travel, an unhealthy fault-free twin; and still passes a healthy flight.
 
 Real JSBSim flights (issue 11's three cases, two shipped healthy scenarios, the runaway campaign on
 the airframe's own stabilizer through cosim.campaign) and synthetic signals of known amplitude,
-frequency and growth for cosim.oscillation. Budget: ~40 s on 2 cores.
+frequency and growth for cosim.analysis.oscillation. Budget: ~40 s on 2 cores.
 """
 
 import json
@@ -18,13 +18,13 @@ from scipy import signal as sp_signal
 
 from cosim import PROJECT_ROOT
 from cosim.campaign.run import run_campaign
-from cosim.campaign.spec import load_campaign
-from cosim.metrics import DEFAULT_THRESHOLDS, METRIC_NAMES, compute_metrics
+from cosim.config.campaign import load_campaign
+from cosim.analysis.metrics import DEFAULT_THRESHOLDS, METRIC_NAMES, compute_metrics
 from cosim.nightly.judge import judge
-from cosim.oscillation import sustained_oscillation
+from cosim.analysis.oscillation import sustained_oscillation
 from cosim.report.campaign_report import verdicts
-from cosim.runner import measure_scenario
-from cosim.scenario import load_scenario
+from cosim.runs.runner import measure_scenario
+from cosim.config.scenario import load_scenario
 
 SCENARIOS = PROJECT_ROOT / "scenarios"
 RATE_HZ = 120.0

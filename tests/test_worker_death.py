@@ -16,7 +16,7 @@ import time
 import pytest
 
 from cosim import PROJECT_ROOT
-from cosim.parallel import PARENT_POLL_S, WorkerPool
+from cosim.infra.parallel import PARENT_POLL_S, WorkerPool
 from shortened import copy_shortened
 
 pytestmark = pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the workers through /proc")
@@ -137,7 +137,7 @@ def test_campaign_workers_die_with_a_killed_campaign(scenarios, tmp_path):
 #: the workers' pids, runs two long tasks on them and waits.
 HELPER_THREAD_PARENT = """
 import threading, time
-from cosim.parallel import WorkerPool
+from cosim.infra.parallel import WorkerPool
 made = []
 def make():
     pool = WorkerPool(2)

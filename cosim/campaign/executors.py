@@ -1,6 +1,6 @@
 """Where campaign runs execute: a local spawn process pool, or a Dask distributed cluster.
 
-Both stream :class:`cosim.parallel.TaskOutcome` objects in completion order, and both report a run
+Both stream :class:`cosim.infra.parallel.TaskOutcome` objects in completion order, and both report a run
 whose worker died as ``ok=False, lost_worker=True`` with a reason naming the loss. They differ in who
 decides that a loss is final:
 
@@ -14,7 +14,7 @@ decides that a loss is final:
 Either way a rerun of the campaign into the same folder runs lost runs again.
 
 Processes: the local pool's workers die with the campaign, even on ``kill -9`` (see
-:mod:`cosim.parallel`). With ``--scheduler`` the campaign starts no cluster of its own, only a client:
+:mod:`cosim.infra.parallel`). With ``--scheduler`` the campaign starts no cluster of its own, only a client:
 when the campaign ends, however, the scheduler drops the client and forgets its tasks; a run already
 executing on a Dask worker thread cannot be interrupted and flies to its end, its result dropped.
 """
@@ -26,8 +26,8 @@ import os
 import uuid
 from concurrent.futures import CancelledError
 
-from cosim.errors import InputError
-from cosim.parallel import TaskOutcome, WorkerPool, pool_size
+from cosim.infra.errors import InputError
+from cosim.infra.parallel import TaskOutcome, WorkerPool, pool_size
 
 
 class LocalExecutor:
@@ -138,12 +138,12 @@ def setup_local_worker():
     import pandas  # noqa: F401 - the flight's table; imported at a run's first table otherwise
     import scipy.signal  # noqa: F401 - the lock-step replay's lfilter, imported at a run's first replay
     import cosim.design.artifact  # noqa: F401
-    import cosim.faults  # noqa: F401
-    import cosim.metrics  # noqa: F401
+    import cosim.sim.faults  # noqa: F401
+    import cosim.analysis.metrics  # noqa: F401
     import cosim.plants.jsbsim_plant  # noqa: F401
-    import cosim.references  # noqa: F401
-    import cosim.runner  # noqa: F401
-    import cosim.scenario  # noqa: F401
+    import cosim.sim.references  # noqa: F401
+    import cosim.runs.runner  # noqa: F401
+    import cosim.config.scenario  # noqa: F401
 
 
 def _last_worker(exc):

@@ -10,9 +10,9 @@ from pathlib import Path
 from cosim.campaign.executors import make_executor
 from cosim.campaign.store import ResultStore
 from cosim.campaign.worker import designs_for, execute_run, failure_row, make_task
-from cosim.errors import InputError
-from cosim.outputs import MARKER_KEY, check_output_dir, check_output_file, is_output, write_json_atomic
-from cosim.provenance import hash_object, stamp
+from cosim.infra.errors import InputError
+from cosim.infra.outputs import MARKER_KEY, check_output_dir, check_output_file, is_output, write_json_atomic
+from cosim.infra.provenance import hash_object, stamp
 
 #: results.parquet is rewritten at most this often while runs complete (and always at the end).
 MERGE_INTERVAL_S = 2.0
@@ -39,7 +39,7 @@ def check_campaign_outputs(campaign, out_dir, force=False):
     """Refuse, before anything is written, a campaign folder the harness may not write.
 
     ``out_dir`` must be missing, empty or a campaign folder of the harness (``force``: any folder; see
-    :func:`cosim.outputs.check_output_dir`). A run's folder ``runs/<run_id>`` is replaced by its
+    :func:`cosim.infra.outputs.check_output_dir`). A run's folder ``runs/<run_id>`` is replaced by its
     worker, so one that exists must be a run folder of the harness, ``force`` or not.
     """
     out_dir = Path(out_dir)
@@ -61,8 +61,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
 
     Parameters
     ----------
-    campaign : cosim.campaign.spec.Campaign
-        From :func:`cosim.campaign.spec.load_campaign` (already validated).
+    campaign : cosim.config.campaign.Campaign
+        From :func:`cosim.config.campaign.load_campaign` (already validated).
     out_dir : str or Path
         The campaign folder; rerunning into the same folder resumes.
     workers : int, optional
@@ -76,7 +76,7 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
     run_fn : callable
         The picklable function run per task (default :func:`cosim.campaign.worker.execute_run`).
     on_outcome : callable, optional
-        Called with each :class:`cosim.parallel.TaskOutcome` in the parent, after its row is stored.
+        Called with each :class:`cosim.infra.parallel.TaskOutcome` in the parent, after its row is stored.
     force : bool
         Write into an ``out_dir`` that is not a campaign folder of the harness, keeping every other
         file in it (see :func:`check_campaign_outputs`).
@@ -162,7 +162,7 @@ def _still_current(campaign, store):
     carries one, the same hash of its run's scenario as parsed now. The second check catches what the
     base file's text does not show, such as a changed scenario default; it loads each recorded run's
     scenario once (about a millisecond each). Stale rows are dropped from the results."""
-    from cosim.scenario import load_scenario
+    from cosim.config.scenario import load_scenario
 
     current, done = {}, store.done()
     for run in campaign.runs:

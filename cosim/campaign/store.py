@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim.outputs import atomic_path, write_json_atomic
+from cosim.infra.outputs import atomic_path, write_json_atomic
 
 
 class ResultStore:

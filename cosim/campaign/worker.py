@@ -12,7 +12,7 @@ import shutil
 import time
 from pathlib import Path
 
-from cosim.parallel import worker_id
+from cosim.infra.parallel import worker_id
 
 #: Row columns every result has, besides the varied parameters and the metrics.
 BASE_COLUMNS = ("run_id", "status", "reason", "worker_lost")
@@ -28,7 +28,7 @@ def without_execution_columns(table):
 def make_task(campaign, run, out_dir, design=None):
     """The picklable task for one run of ``campaign`` (a spec.Campaign) writing under ``out_dir``.
 
-    ``design`` is the run's design as :func:`cosim.runner.load_design` returns it, built once in the
+    ``design`` is the run's design as :func:`cosim.runs.runner.load_design` returns it, built once in the
     parent for every run that flies it (see :func:`designs_for`); None lets the worker load it.
     """
     return {"run_id": run.run_id, "values": dict(run.values), "scenario": str(campaign.scenario_path),
@@ -38,15 +38,15 @@ def make_task(campaign, run, out_dir, design=None):
 
 
 def designs_for(campaign, runs):
-    """``run_id -> design`` (the triple of :func:`cosim.runner.load_design`) for ``runs``, each distinct
+    """``run_id -> design`` (the triple of :func:`cosim.runs.runner.load_design`) for ``runs``, each distinct
     design built once.
 
     Workers then need neither the design code nor its imports (cvxpy, python-control: ~1 s per worker
     process). A run whose scenario or design cannot be loaded here gets None, and its worker fails it
     with the reason, as it would have anyway.
     """
-    from cosim.runner import design_key, load_design
-    from cosim.scenario import load_scenario
+    from cosim.runs.runner import design_key, load_design
+    from cosim.config.scenario import load_scenario
 
     built, out = {}, {}
     for run in runs:
@@ -76,8 +76,8 @@ def execute_run(task):
     row = base_row(task)
     run_dir = Path(task["run_dir"])
     try:
-        from cosim.runner import measure_scenario, run_scenario
-        from cosim.scenario import load_scenario
+        from cosim.runs.runner import measure_scenario, run_scenario
+        from cosim.config.scenario import load_scenario
 
         scenario = load_scenario(task["scenario"], {**task["overrides"], **task["values"]})
         row["scenario_hash"] = scenario.hash

@@ -1,6 +1,6 @@
 """``python -m cosim bench [--json FILE] [--quick]``: the harness's speed against bare JSBSim (issue 7).
 
-Prints each figure as it is measured (see :mod:`cosim.bench`), then the goals met or not, and writes
+Prints each figure as it is measured (see :mod:`cosim.measure.bench`), then the goals met or not, and writes
 the figures with the machine's description and provenance to ``--json`` (atomically). Always exits 0
 when the measurements ran: a missed goal is a finding, not an error. The machine is shared, so the
 load average is printed and recorded with the figures.
@@ -26,9 +26,9 @@ def _print_figure(name, value):
 
 
 def main(args):
-    from cosim.bench import run_all
-    from cosim.outputs import write_json_atomic
-    from cosim.provenance import machine, stamp
+    from cosim.measure.bench import run_all
+    from cosim.infra.outputs import write_json_atomic
+    from cosim.infra.provenance import machine, stamp
 
     load_before = os.getloadavg()
     print(f"cosim bench{' --quick' if args.quick else ''}: load average {load_before[0]:.2f} "

@@ -21,8 +21,8 @@ def add_arguments(parser):
 def main(args):
     """Exit status 0 when every run has a result and none failed to run, 1 when some failed, 2 bad input."""
     from cosim.campaign.run import run_campaign
-    from cosim.campaign.spec import load_campaign
-    from cosim.errors import InputError
+    from cosim.config.campaign import load_campaign
+    from cosim.infra.errors import InputError
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", str(args.workers), "must be >= 1")

@@ -22,7 +22,7 @@ def main(args):
     from cosim.design.artifact import save_artifact
     from cosim.design.compare import format_table
     from cosim.design.lmi import SynthesisError
-    from cosim.outputs import check_output_file
+    from cosim.infra.outputs import check_output_file
 
     check_output_file(args.out)      # before the design is built: bad --out writes nothing
     designs, failures = {}, {}

@@ -6,7 +6,7 @@ verdict, then the short-period and phugoid modes. Exit status 0 (1 with --strict
 the step-size check fails; 2 on bad input or a failed trim).
 """
 
-from cosim.units import DEG_PER_RAD
+from cosim.infra.units import DEG_PER_RAD
 
 
 def add_arguments(parser):
@@ -42,8 +42,8 @@ def report_lines(lin, verdict, trim, aircraft):
 
 
 def main(args):
-    from cosim.linearize import INPUT_NAMES, STATE_NAMES, compare, linearize_plant, paper_model
-    from cosim.outputs import check_output_file, write_json_atomic
+    from cosim.analysis.linearize import INPUT_NAMES, STATE_NAMES, compare, linearize_plant, paper_model
+    from cosim.infra.outputs import check_output_file, write_json_atomic
     from cosim.plants.jsbsim_plant import JSBSimPlant
 
     if args.json:

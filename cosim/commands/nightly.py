@@ -44,14 +44,14 @@ def default_out():
 
 
 def main(args):
-    from cosim.errors import InputError
+    from cosim.infra.errors import InputError
     from cosim.nightly.run import run_night
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", "", "must be at least 1")
     sweep = None
     if args.sweep is not None:
-        from cosim.validity import DEFAULT_BOUND_DEG, DEFAULT_FPA_AMPLITUDES_DEG
+        from cosim.analysis.validity import DEFAULT_BOUND_DEG, DEFAULT_FPA_AMPLITUDES_DEG
 
         amplitudes = DEFAULT_FPA_AMPLITUDES_DEG
         if args.sweep_amplitudes:

@@ -24,7 +24,7 @@ def add_arguments(parser):
 def _overrides(items, source):
     import tomllib
 
-    from cosim.errors import ScenarioError
+    from cosim.infra.errors import ScenarioError
 
     out = {}
     for item in items:
@@ -40,8 +40,8 @@ def _overrides(items, source):
 
 
 def main(args):
-    from cosim.runner import run_scenario, summary_lines
-    from cosim.scenario import load_scenario
+    from cosim.runs.runner import run_scenario, summary_lines
+    from cosim.config.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, overrides=_overrides(args.set, args.scenario) or None)
     result = run_scenario(scenario, None if args.out is None else Path(args.out),

@@ -4,7 +4,7 @@ Trims the JSBSim airframe (default: the paper's design point) and prints the tri
 0 on success, 2 when the trim fails (TrimError) or the input is bad.
 """
 
-from cosim.units import DEG_PER_RAD
+from cosim.infra.units import DEG_PER_RAD
 
 
 def add_arguments(parser):
@@ -32,7 +32,7 @@ def trim_lines(trim):
 
 
 def main(args):
-    from cosim.outputs import write_json_atomic
+    from cosim.infra.outputs import write_json_atomic
     from cosim.plants.jsbsim_plant import JSBSimPlant
 
     with JSBSimPlant(aircraft=args.aircraft) as plant:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.outputs import write_json_atomic
+from cosim.infra.outputs import write_json_atomic
 
 #: Keys whose values are matrices/vectors (numpy arrays after load_artifact).
 MATRIX_KEYS = ("A", "B", "C", "B_r", "C_c", "B_v", "B1", "B2", "G", "H", "E", "L1", "L2", "L", "A0", "A_h", "F",

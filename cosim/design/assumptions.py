@@ -3,7 +3,7 @@
 import numpy as np
 
 from cosim.design.linalg import controllability_margin, invariant_zeros, numerical_rank
-from cosim.errors import DesignModelError
+from cosim.infra.errors import DesignModelError
 
 #: PBH margin below which (A, B_v) counts as uncontrollable (relative to ||[A, B_v]||).
 CONTROLLABILITY_MIN = 1e-8

@@ -17,7 +17,7 @@ import numpy as np
 
 from cosim import PROJECT_ROOT
 from cosim.design.linalg import numerical_rank
-from cosim.errors import DesignModelError, read_toml
+from cosim.infra.errors import DesignModelError, read_toml
 
 DEFAULT_MODEL_PATH = PROJECT_ROOT / "aircraft" / "b747_ftc" / "design_model.toml"
 

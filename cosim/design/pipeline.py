@@ -13,8 +13,8 @@ from cosim.design.compare import comparison_rows
 from cosim.design.model import DEFAULT_MODEL_PATH, PAPER_F_READING, augment, design_coordinates, load_design_model, printed_F_readings, to_design
 from cosim.design.robustness import adaptive_gains, closed_loop, gamma_a, gamma_2, lambda_0_single_failure
 from cosim.design.uio import build_observer, gain_G, normalise_E
-from cosim.errors import DesignModelError
-from cosim.provenance import hash_file, stamp
+from cosim.infra.errors import DesignModelError
+from cosim.infra.provenance import hash_file, stamp
 
 GAIN_SETS = ("paper", "synthesized")
 #: The printed E must give E C B = I at least this closely (it is printed to four decimals).

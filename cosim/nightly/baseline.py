@@ -25,10 +25,10 @@ import numpy as np
 import pandas as pd
 
 from cosim import PROJECT_ROOT
-from cosim.errors import InputError
+from cosim.infra.errors import InputError
 from cosim.nightly.history import History, flatten_metrics, utc_now
 from cosim.nightly.judge import DEFAULT_TOLERANCE, DEFAULT_TUBES
-from cosim.outputs import atomic_folder, atomic_path, write_json_atomic
+from cosim.infra.outputs import atomic_folder, atomic_path, write_json_atomic
 
 BASELINE_FILE = "baseline.json"
 

@@ -21,7 +21,7 @@ import sqlite3
 from datetime import datetime, timezone
 from pathlib import Path
 
-from cosim.errors import InputError
+from cosim.infra.errors import InputError
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS nights (

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cosim.nightly.history import flatten_metrics
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 
 #: Verdicts that let the night pass (exit status 0).
 PASSING = ("pass", "improved", "xfail", "fixed?")
@@ -82,12 +82,12 @@ def _finite(value):
 
 def check_thresholds(flat_metrics, thresholds):
     """Each threshold (metric -> upper limit) against the run's metrics, judged by
-    :func:`cosim.metrics.judge_thresholds` (the one place thresholds are judged).
+    :func:`cosim.analysis.metrics.judge_thresholds` (the one place thresholds are judged).
 
     A metric that is missing or not finite fails its threshold: a check that cannot be evaluated is not a
     pass.
     """
-    from cosim.metrics import judge_thresholds
+    from cosim.analysis.metrics import judge_thresholds
 
     judged = judge_thresholds({k: v if _finite(v) else None for k, v in flat_metrics.items()}, thresholds or {})
     return [{"metric": name, "limit": j["limit"], "value": flat_metrics.get(name), "passed": j["pass"],
@@ -95,7 +95,7 @@ def check_thresholds(flat_metrics, thresholds):
 
 
 def _judged_by_run(metrics):
-    """The run's own verdict when its metrics carry one (``metrics.json`` of cosim.metrics: every
+    """The run's own verdict when its metrics carry one (``metrics.json`` of cosim.analysis.metrics: every
     threshold judged, the scenario's and the defaults, ``failure_reasons``), else None."""
     judged = metrics.get("thresholds")
     if "passed" not in metrics or not isinstance(judged, dict) or "failure_reasons" not in metrics:
@@ -202,7 +202,7 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
     metrics : dict
         The run's metrics (``metrics.json``); nested blocks are compared by dotted name. When they
         carry the run's own verdict (``passed``, judged ``thresholds``, ``failure_reasons``: every run
-        written by cosim.metrics), that verdict is the night's, default limits included.
+        written by cosim.analysis.metrics), that verdict is the night's, default limits included.
     thresholds : dict
         The scenario's ``[thresholds]``: metric -> upper limit; judged here only for metrics without
         the run's verdict (a crashed run, hand-made metrics).

@@ -1,7 +1,7 @@
 """One night: fly every scenario of a folder in parallel, judge, record, and write the index.
 
 Order of a night: load every scenario (bad input stops the night before anything is written), load the
-baseline, open the night in the history, fly the scenarios on spawned workers (``cosim.parallel``) and
+baseline, open the night in the history, fly the scenarios on spawned workers (``cosim.infra.parallel``) and
 judge and record each as it finishes, close the night as complete, then write ``summary.json`` and
 ``index.html``. An exception or Ctrl-C midway closes the night as partial (its rows stay, marked), and
 the summary and index written then say so.
@@ -21,19 +21,19 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim.errors import InputError
+from cosim.infra.errors import InputError
 from cosim.nightly import baseline as baseline_store
-from cosim.nightly.coverage import fault_coverage, find_design
+from cosim.analysis.coverage import fault_coverage, find_design
 from cosim.nightly.history import History, HistoryError, check_history, utc_now
 from cosim.nightly.judge import PASSING, judge
-from cosim.outputs import MARKER_KEY, check_output_dir, check_output_file, child_folder, write_json_atomic
-from cosim.provenance import git_revision, package_versions
+from cosim.infra.outputs import MARKER_KEY, check_output_dir, check_output_file, child_folder, write_json_atomic
+from cosim.infra.provenance import git_revision, package_versions
 
 
 def _fly(task):
     """Worker: load and fly one scenario into its run folder; return the run's outcome as plain data."""
-    from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario
+    from cosim.runs.runner import run_scenario
+    from cosim.config.scenario import load_scenario
 
     scenario = load_scenario(task["path"])
     # The worker is the night's own process: cases that share a fault-free twin (the shared flight
@@ -50,7 +50,7 @@ def discover(scenario_dir):
     Raises InputError when the folder is missing or empty, when a file is malformed, or when two files
     share a scenario name (the history is keyed by name).
     """
-    from cosim.scenario import load_scenario
+    from cosim.config.scenario import load_scenario
 
     folder = Path(scenario_dir)
     if not folder.is_dir():
@@ -75,7 +75,7 @@ def _manifest(run_dir):
 
 def _validity(table, manifest):
     """The run's linearization-validity summary; surface limits as flown come from its manifest."""
-    from cosim.validity import departure
+    from cosim.analysis.validity import departure
 
     limits = (manifest or {}).get("surface_limits")
     try:
@@ -241,7 +241,7 @@ def check_night_outputs(out_dir, history_path, scenarios, sweep=None, force=Fals
     """Refuse, before anything is written, a night whose outputs would land where they must not.
 
     ``out_dir`` must be missing, empty or a night folder of the harness (``force``: any folder; see
-    :func:`cosim.outputs.check_output_dir`); each ``runs/<scenario name>`` inside it a run folder
+    :func:`cosim.infra.outputs.check_output_dir`); each ``runs/<scenario name>`` inside it a run folder
     (or, with ``force``, any folder); each validity-sweep point folder missing or a run folder;
     ``history_path`` a file that can be written. Returns ``scenario name -> run folder``.
     """
@@ -288,7 +288,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         Worker processes (default: the local core count).
     sweep : dict, optional
         ``{scenario, key, amplitudes, bound_deg}``: after the night, fly an amplitude sweep of the named
-        scenario (see :func:`cosim.validity.run_sweep`) into ``out_dir/validity_sweep`` and show its
+        scenario (see :func:`cosim.analysis.validity.run_sweep`) into ``out_dir/validity_sweep`` and show its
         validity envelope in the index. Not recorded in the history (it is not a scenario verdict).
     force : bool
         Write into an ``out_dir`` that is not a night folder of the harness, keeping every file in it
@@ -301,7 +301,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         if sweep["scenario"] not in by_name:
             raise InputError("--sweep", "", f"no scenario named {sweep['scenario']!r} in {scenario_dir}")
         sweep_path = by_name[sweep["scenario"]]
-        from cosim.scenario import load_scenario
+        from cosim.config.scenario import load_scenario
 
         for amplitude in sweep["amplitudes"]:     # every sweep point's override is checked up front
             load_scenario(sweep_path, overrides={sweep["key"]: amplitude})
@@ -327,7 +327,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
             raise InputError(history_path, "", f"the history cannot be written: {exc}") from None
         entries = []
         try:
-            from cosim.parallel import map_tasks
+            from cosim.infra.parallel import map_tasks
 
             for outcome in map_tasks(_fly, tasks, workers=workers):
                 path, scenario = scenarios[outcome.index]
@@ -354,7 +354,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         summary = _write_outputs(out_dir, store, entries, changes, accepted=accepted)
         if sweep is None:
             return summary
-        from cosim.validity import run_sweep
+        from cosim.analysis.validity import run_sweep
 
         # After the night's own outputs, so an interrupted sweep leaves the night's summary whole.
         print(f"validity sweep of {sweep['scenario']} over {sweep['key']}", file=log, flush=True)

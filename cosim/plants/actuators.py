@@ -8,7 +8,7 @@ first-order lag -> rate limit -> position clip. Angles in radians, rates in rad/
 
 from dataclasses import asdict, dataclass
 
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 
 from cosim.plants.interface import SURFACES  # noqa: F401 (re-exported)
 

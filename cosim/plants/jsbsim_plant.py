@@ -17,11 +17,11 @@ import jsbsim
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.errors import InputError, TrimError
+from cosim.infra.errors import InputError, TrimError
 from cosim.plants import actuators as act
 from cosim.plants.actuators import SurfaceLimits, TrimPoint
 from cosim.plants.interface import INPUT_NAMES, OUTPUT_NAMES, SURFACES
-from cosim.units import (FT_PER_M, KG_PER_LBM, LBM_PER_KG, M_PER_FT, RAD_PER_DEG)
+from cosim.infra.units import (FT_PER_M, KG_PER_LBM, LBM_PER_KG, M_PER_FT, RAD_PER_DEG)
 
 __all__ = ["JSBSimPlant", "PlantFailure", "TrimPoint", "SurfaceLimits", "OUTPUT_NAMES", "INPUT_NAMES",
            "SURFACES", "INTEGRATORS", "FLAP_DEG"]
@@ -201,7 +201,7 @@ class JSBSimPlant:
             raise InputError("turbulence", "kind", f"must be one of {sorted(_TURBULENCE_TYPES)}, got {kind!r}")
         if ("wind_speed_mps" in turbulence) == ("severity" in turbulence):
             raise InputError("turbulence", "wind_speed_mps", "give exactly one of wind_speed_mps and severity")
-        # 1..7 as the scenario loader (cosim/scenario.py BOUNDS): JSBSim reads severity 0 as "use
+        # 1..7 as the scenario loader (cosim/config/scenario.py BOUNDS): JSBSim reads severity 0 as "use
         # windspeed_at_20ft", which is the wind_speed_mps form (see _set_turbulence).
         if "severity" in turbulence and not 1 <= int(turbulence["severity"]) <= 7:
             raise InputError("turbulence", "severity", "must be 1..7 (MIL-F-8785C probability of exceedance)")
@@ -345,7 +345,7 @@ class JSBSimPlant:
             raise TrimError(f"{self.aircraft} at {condition}: trimmed state not balanced through the "
                             f"public command path: {'; '.join(bad)}")
 
-    # --- derivative evaluation (for cosim.linearize) ---------------------------------------------
+    # --- derivative evaluation (for cosim.analysis.linearize) ---------------------------------------------
     def state_derivatives(self, x, positions):
         """Time derivatives of the paper's state at a given state and surface/EPR positions.
 

@@ -21,7 +21,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from cosim.outputs import write_text_atomic
+from cosim.infra.outputs import write_text_atomic
 
 VERDICTS = ("pass", "fail", "run failed")
 _VERDICT_COLOURS = ("#3b9c49", "#e0a030", "#b03030")

@@ -16,11 +16,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cosim.metrics import (CHATTER_RATE_THRESHOLD_RAD_S, CHATTER_WINDOW_S, OSC_FLOOR_FRACTION,  # noqa: E402
+from cosim.analysis.metrics import (CHATTER_RATE_THRESHOLD_RAD_S, CHATTER_WINDOW_S, OSC_FLOOR_FRACTION,  # noqa: E402
                            OSC_SIGNALS, chatter_reversals, oscillation_signal)
-from cosim.oscillation import sustained_oscillation  # noqa: E402
+from cosim.analysis.oscillation import sustained_oscillation  # noqa: E402
 from cosim.plants.interface import SURFACES
-from cosim.units import DEG_PER_RAD, RAD_PER_DEG  # noqa: E402
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG  # noqa: E402
 
 DPI = 90
 # One colour per source, the same in every figure.

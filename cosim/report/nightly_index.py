@@ -14,7 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from cosim.outputs import write_text_atomic  # noqa: E402
+from cosim.infra.outputs import write_text_atomic  # noqa: E402
 from cosim.report.validity_figures import envelope_html, img_tag, png_base64  # noqa: E402
 
 VERDICT_COLOURS = {"pass": "#cfeecf", "improved": "#b6e3ff", "regressed": "#ffd59e", "fail": "#ffb3b3",

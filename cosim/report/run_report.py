@@ -13,8 +13,8 @@ import html
 import json
 import math
 
-from cosim.outputs import write_text_atomic
-from cosim.units import DEG_PER_RAD
+from cosim.infra.outputs import write_text_atomic
+from cosim.infra.units import DEG_PER_RAD
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1150px; color: #222; }

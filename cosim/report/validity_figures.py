@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cosim.units import DEG_PER_RAD  # noqa: E402
+from cosim.infra.units import DEG_PER_RAD  # noqa: E402
 
 __all__ = ["png_base64", "img_tag", "departure_figure", "envelope_figure", "departure_table_html", "robustness_section_html",
            "envelope_html", "validity_section_html"]
@@ -41,7 +41,7 @@ def departure_figure(table, result):
     table : pandas.DataFrame
         Run table (``time_s``, ``plant.fpa_rad``, ``linear.fpa_rad``).
     result : dict
-        :func:`cosim.validity.departure` of the same table.
+        :func:`cosim.analysis.validity.departure` of the same table.
 
     Returns
     -------
@@ -76,7 +76,7 @@ def departure_figure(table, result):
 def envelope_figure(sweep):
     """Prediction error against amplitude, the stated bound and the validity envelope (base64 PNG).
 
-    ``sweep`` is :func:`cosim.validity.run_sweep`'s result (``points``, ``bound_deg``, ``envelope``, ``key``).
+    ``sweep`` is :func:`cosim.analysis.validity.run_sweep`'s result (``points``, ``bound_deg``, ``envelope``, ``key``).
     """
     pts = sweep["points"]                       # in order of increasing severity, as swept
     a = np.array([p["amplitude"] for p in pts], dtype=float)
@@ -167,9 +167,9 @@ def validity_section_html(table, bands=None, limits=None, sweep=None, result=Non
     table : pandas.DataFrame
         Run table with ``plant.*`` and lock-step ``linear.*`` columns.
     bands, limits : dict, optional
-        Passed to :func:`cosim.validity.departure` (tolerance bands; surface limits for saturation flags).
+        Passed to :func:`cosim.analysis.validity.departure` (tolerance bands; surface limits for saturation flags).
     sweep : dict, optional
-        A :func:`cosim.validity.run_sweep` result to show its envelope figure too.
+        A :func:`cosim.analysis.validity.run_sweep` result to show its envelope figure too.
     result : dict, optional
         A precomputed departure result (computed from ``table`` when None).
 
@@ -178,7 +178,7 @@ def validity_section_html(table, bands=None, limits=None, sweep=None, result=Non
     str
         ``<section>`` HTML with figures embedded as base64 PNG.
     """
-    from cosim.validity import departure
+    from cosim.analysis.validity import departure
 
     if result is None:
         try:
@@ -208,7 +208,7 @@ def robustness_section_html(design, faults):
     faults : sequence
         The scenario's fault specs.
     """
-    from cosim.nightly.coverage import fault_coverage
+    from cosim.analysis.coverage import fault_coverage
 
     cov = fault_coverage(design, faults)
     k = cov["k"]

@@ -39,7 +39,7 @@ class TrimError(InputError):
     """The airframe could not be trimmed at the requested flight condition.
 
     The plant raises it with the reason alone; a run re-raises it naming the scenario file and its
-    ``initial`` keys (``cosim.runner``), so the CLI prints one line and exits 2 like any bad input.
+    ``initial`` keys (``cosim.runs.runner``), so the CLI prints one line and exits 2 like any bad input.
     """
 
     def __init__(self, reason, source="", key=""):

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.plants.interface import OUTPUT_NAMES
-from cosim.record import Recorder
-from cosim.units import RAD_PER_DEG
+from cosim.sim.record import Recorder
+from cosim.infra.units import RAD_PER_DEG
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 _MEAS_IDX = np.array([_OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]])
@@ -145,20 +145,20 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     ----------
     plant : Plant
         Trimmed plant (JSBSim or linear), at t = 0.
-    controller : cosim.controller.Controller
+    controller : cosim.controllers.ism_uio.Controller
         Sampled at ``controller_rate_hz``.
     reference_rad : ndarray (n_ticks,)
         Absolute FPA reference per controller tick (rad); the run has ``n_ticks - 1`` controller
         periods and records ``n_ticks`` rows, at t = 0 .. duration.
     trim : TrimPoint
         The plant's trim (for deviations in the recorded observer error).
-    faults : cosim.faults.FaultHooks, optional
+    faults : cosim.sim.faults.FaultHooks, optional
         Applied between controller and plant each tick; its ``apply(t_s, u_cmd, positions, plant,
         out)`` writes the commands to send into ``out`` (a view of the tick's row).
     lockstep : LinearPlant, optional
         Linear model driven with the airframe's positions of every frame, computed after the flight
         (recorded as ``linear.*``).
-    noise : cosim.scenario.NoiseSpec, optional
+    noise : cosim.config.scenario.NoiseSpec, optional
         Seeded Gaussian sensor noise on q, V_tas, theta.
     monitor : Monitor
         Stop conditions.

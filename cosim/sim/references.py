@@ -22,7 +22,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 
 _TIME_EPS_S = 1e-9   # a step at time_s is taken at the first sample t >= time_s - eps
 
@@ -41,9 +41,9 @@ def paper_fpa_series(duration_s, base_deg=0.0, step_deg=3.0, first_s=5.0, climb_
 
     Returns
     -------
-    tuple of cosim.scenario.FpaStep
+    tuple of cosim.config.scenario.FpaStep
     """
-    from cosim.scenario import FpaStep
+    from cosim.config.scenario import FpaStep
 
     steps, t, climbing = [], first_s, True
     while t < duration_s - _TIME_EPS_S:
@@ -85,7 +85,7 @@ class FpaReference:
 
     Parameters
     ----------
-    spec : cosim.scenario.ReferenceSpec
+    spec : cosim.config.scenario.ReferenceSpec
         Steps (absolute FPA, degrees), prefilter kind and time constant, initial FPA.
     dt_s : float
         Controller period, seconds.

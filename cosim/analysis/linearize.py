@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.errors import DesignModelError
+from cosim.infra.errors import DesignModelError
 
 STATE_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad")
 INPUT_NAMES = ("elevator_rad", "stabilizer_rad", "epr")

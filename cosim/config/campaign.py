@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim import __version__
-from cosim.errors import ScenarioError, read_toml
-from cosim.provenance import hash_object
+from cosim.infra.errors import ScenarioError, read_toml
+from cosim.infra.provenance import hash_object
 
 SAMPLERS = ("grid", "random", "lhs", "sobol")
 _TOP_KEYS = {"name", "description", "scenario", "keep_time_series", "overrides", "parameters",
@@ -328,7 +328,7 @@ def _validate_points(source, scenario_path, fixed, parameters, runs):
     A bad key or value is re-raised naming the campaign file and the parameter (or fixed override)
     the scenario's error names, else the point.
     """
-    from cosim.scenario import load_scenario
+    from cosim.config.scenario import load_scenario
 
     low = {p.key: p.corners()[0] for p in parameters}
     trials = [low] + [dict(low, **{p.key: c}) for p in parameters for c in p.corners()[1:]]

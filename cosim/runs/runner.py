@@ -23,13 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.controller import Controller
-from cosim.loop import OUTPUT_NAMES, Monitor, fly
-from cosim.errors import ScenarioError
-from cosim.outputs import MARKER_KEY, atomic_path, check_output_dir, child_folder, output_folder, write_json_atomic
+from cosim.controllers.ism_uio import Controller
+from cosim.sim.loop import OUTPUT_NAMES, Monitor, fly
+from cosim.infra.errors import ScenarioError
+from cosim.infra.outputs import MARKER_KEY, atomic_path, check_output_dir, child_folder, output_folder, write_json_atomic
 from cosim.plants.linear_plant import LinearPlant
-from cosim.provenance import hash_object, stamp
-from cosim.units import RAD_PER_DEG
+from cosim.infra.provenance import hash_object, stamp
+from cosim.infra.units import RAD_PER_DEG
 
 #: Signals of the twins copied into the merged table under their prefix.
 TWIN_SIGNALS = OUTPUT_NAMES + ("sigma",)
@@ -121,7 +121,7 @@ def _jsbsim_plant(scenario):
 
 def _trim(plant, scenario):
     """Trim at the scenario's initial condition; a failure names the scenario file and its keys."""
-    from cosim.errors import InputError, TrimError
+    from cosim.infra.errors import InputError, TrimError
 
     ini = scenario.initial
     try:
@@ -233,8 +233,8 @@ def fly_scenario(scenario, progress=None, design=None, reuse_twin=False):
     TrimError
         The airframe cannot be trimmed at the scenario's initial condition.
     """
-    from cosim.faults import FaultHooks
-    from cosim.references import reference_series
+    from cosim.sim.faults import FaultHooks
+    from cosim.sim.references import reference_series
 
     design, design_json, design_source = load_design(scenario) if design is None else design
     ctrl_rate = scenario.timing.controller_rate_hz
@@ -358,7 +358,7 @@ def measure_scenario(scenario, progress=None, design=None, reuse_twin=False):
     (flown, metrics) : dict, dict
         What :func:`fly_scenario` returns, and the metrics as in ``metrics.json``.
     """
-    from cosim.metrics import compute_metrics
+    from cosim.analysis.metrics import compute_metrics
 
     flown = fly_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
     metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"],
@@ -373,10 +373,10 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
 
     Parameters
     ----------
-    scenario : cosim.scenario.Scenario
+    scenario : cosim.config.scenario.Scenario
     out_dir : path, optional
         The run folder; default ``reports/runs/<scenario name>``. Checked before anything flies
-        (:func:`cosim.outputs.check_output_dir`): a previous run folder is replaced, a folder that is
+        (:func:`cosim.infra.outputs.check_output_dir`): a previous run folder is replaced, a folder that is
         not the harness's own is refused.
     progress : bool, optional
         Show a progress bar; default: only when stderr is a terminal and this is not a worker

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.errors import ScenarioError
-from cosim.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.infra.errors import ScenarioError
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 
 #: Index of each surface in the plant's command vector (INPUT_NAMES order) and in ``positions``.
 _INPUT_INDEX = {"elevator": 0, "stabilizer": 1}
@@ -61,7 +61,7 @@ class FaultHooks:
 
     Parameters
     ----------
-    faults : sequence of cosim.scenario.FaultSpec, or a Scenario
+    faults : sequence of cosim.config.scenario.FaultSpec, or a Scenario
         The faults (a Scenario gives its faults and its file name for error messages).
     source : str, optional
         The scenario file, for error messages; by default the file the specs were loaded from.

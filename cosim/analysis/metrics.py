@@ -1,7 +1,7 @@
 """Metrics of one run: pure functions of its time-series table (columns as in issue 4, section 7).
 
 Everything here is recomputable from ``timeseries.parquet``: angles in the table are radians,
-metrics that say ``_deg`` are converted with :mod:`cosim.units`. A metric whose columns are missing
+metrics that say ``_deg`` are converted with :mod:`cosim.infra.units`. A metric whose columns are missing
 (or all non-finite) is ``None``; a threshold on it fails.
 
 Definitions that need a choice (each constant below states it):
@@ -21,7 +21,7 @@ Definitions that need a choice (each constant below states it):
   controller even where the actuator filters it out. The measure sees oscillations below half the
   table's sampling rate only.
 - Sustained oscillation, at any frequency from the phugoid band to the table's Nyquist rate
-  (:mod:`cosim.oscillation`: detrended windows at the end of the run, several cycles of consistent
+  (:mod:`cosim.analysis.oscillation`: detrended windows at the end of the run, several cycles of consistent
   period and swing): on the FPA tracking error (``ref.fpa_rad - plant.fpa_rad``), pitch rate, each
   surface and each command, ``<signal>_osc_amplitude_<unit>`` (0 when none is found),
   ``<signal>_osc_freq_hz`` (None when none is found) and ``<signal>_osc_growth`` (fractional growth
@@ -47,9 +47,9 @@ import math
 
 import numpy as np
 
-from cosim.oscillation import N_CYCLES, sustained_oscillation
+from cosim.analysis.oscillation import N_CYCLES, sustained_oscillation
 from cosim.plants.interface import SURFACES
-from cosim.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 
 
 RATE_SATURATION_FRACTION = 0.95       # a row's mean rate over one sample reaches the limit only when
@@ -284,7 +284,7 @@ def oscillation_signal(table, sig, prefix):
 
 def oscillation_metrics(table, prefix=""):
     """``<prefix><signal>_osc_amplitude_<unit>``, ``_osc_freq_hz``, ``_osc_growth`` for every signal of
-    :data:`OSC_SIGNALS` (see :func:`cosim.oscillation.sustained_oscillation`), and for each the window
+    :data:`OSC_SIGNALS` (see :func:`cosim.analysis.oscillation.sustained_oscillation`), and for each the window
     it was found in (``windows``: signal -> s, not a metric). No oscillation: amplitude 0, frequency
     None, growth 0; a missing column: all None."""
     out, windows = {}, {}
@@ -515,7 +515,7 @@ def compute_metrics(table, scenario, status=None, surface_limits=None, twins=Non
     ----------
     table : pandas.DataFrame
         The run's time series (``time_s``, ``plant.*``, ``ref.*``, ``nominal.*``, ...; radians).
-    scenario : cosim.scenario.Scenario or None
+    scenario : cosim.config.scenario.Scenario or None
         For the thresholds, the expected outcome and the airspeed command (trim airspeed) when the
         table has no ``ref.vtas_mps``.
     status : dict, optional

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 
 #: Signals compared, as (airframe column, lock-step linear column, unit label for degrees-scaled output).
 SIGNALS = {
@@ -241,8 +241,8 @@ DEFAULT_FPA_AMPLITUDES_DEG = (0.5, 1.0, 2.0, 3.0, 5.0, 7.5, 10.0)
 
 def _sweep_point(task):
     """Fly one sweep point (in a worker process) and return its prediction errors."""
-    from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario
+    from cosim.runs.runner import run_scenario
+    from cosim.config.scenario import load_scenario
 
     scenario = load_scenario(task["path"], overrides={task["key"]: task["amplitude"]})
     result = run_scenario(scenario, task["run_dir"], progress=None, write_report=False)
@@ -273,7 +273,7 @@ def run_sweep(scenario_path, key, amplitudes, out_dir, bound_deg=DEFAULT_BOUND_D
     bound_deg : float
         The stated bound on the maximum FPA prediction error, degrees.
     workers : int, optional
-        Parallel workers (cosim.parallel's default when None).
+        Parallel workers (cosim.infra.parallel's default when None).
 
     Returns
     -------
@@ -281,9 +281,9 @@ def run_sweep(scenario_path, key, amplitudes, out_dir, bound_deg=DEFAULT_BOUND_D
         ``{key, bound_deg, points: [...], envelope: {...}}``; a point whose run crashed carries
         ``status = "error"`` and a NaN error (counted as outside the bound).
     """
-    from cosim.outputs import write_json_atomic
-    from cosim.parallel import map_tasks
-    from cosim.scenario import load_scenario
+    from cosim.infra.outputs import write_json_atomic
+    from cosim.infra.parallel import map_tasks
+    from cosim.config.scenario import load_scenario
 
     load_scenario(scenario_path, overrides={key: amplitudes[0]})  # bad key or value: refused up front
     out_dir = Path(out_dir)

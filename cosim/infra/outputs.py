@@ -28,7 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cosim.errors import InputError
+from cosim.infra.errors import InputError
 
 #: Key of a harness output's main JSON file that marks the folder as the harness's own:
 #: ``{"kind": "run" | "night" | "campaign", ...}``; a run folder also lists its ``files``.

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.units import RAD_PER_DEG
+from cosim.infra.units import RAD_PER_DEG
 
 SCENARIO = PROJECT_ROOT / "scenarios" / "stab_runaway.toml"
 #: What peak_rss_mb flies for 600 s: a case that flies the whole time (see peak_rss_mb).
@@ -51,7 +51,7 @@ QUICK_DURATION_S = 51.0
 
 
 def _scenario(duration_s=None, extra_overrides=None):
-    from cosim.scenario import load_scenario
+    from cosim.config.scenario import load_scenario
 
     overrides = {**SCENARIO_OVERRIDES, **dict(extra_overrides or {})}
     if duration_s is not None:
@@ -94,13 +94,13 @@ def cosim_steps_per_s(quick=False):
     """
     import pandas  # noqa: F401 - fly() builds its table with pandas; its import is not loop cost
 
-    from cosim.controller import Controller
-    from cosim.faults import FaultHooks
-    from cosim.loop import fly
+    from cosim.controllers.ism_uio import Controller
+    from cosim.sim.faults import FaultHooks
+    from cosim.sim.loop import fly
     from cosim.plants.jsbsim_plant import JSBSimPlant
     from cosim.plants.linear_plant import LinearPlant
-    from cosim.references import reference_series
-    from cosim.runner import controller_mode, load_design
+    from cosim.sim.references import reference_series
+    from cosim.runs.runner import controller_mode, load_design
 
     sc = _scenario(QUICK_DURATION_S if quick else None)
     design, _, _ = load_design(sc)
@@ -128,7 +128,7 @@ def cosim_steps_per_s(quick=False):
 
 def run_wall_s(quick=False):
     """``run_scenario`` of stab_runaway end to end, without the HTML report (output to a temp folder)."""
-    from cosim.runner import run_scenario
+    from cosim.runs.runner import run_scenario
 
     sc = _scenario(QUICK_DURATION_S if quick else None)
     with tempfile.TemporaryDirectory(prefix="cosim_bench_run_") as tmp:
@@ -198,7 +198,7 @@ def campaign_efficiency_2w(quick=False, duration_s=None):
       a user sees this particular 16-run campaign. ``first_results_s`` of each pass says how long
       the start-up and first round took.
     """
-    from cosim.campaign.spec import load_campaign
+    from cosim.config.campaign import load_campaign
 
     overrides = dict(SCENARIO_OVERRIDES)
     if duration_s is not None:
@@ -238,7 +238,7 @@ def campaign_efficiency_2w(quick=False, duration_s=None):
 
 def _flight_duration_s(campaign):
     """Flight duration (s) of the campaign's first run, as its scenario parses."""
-    from cosim.scenario import load_scenario
+    from cosim.config.scenario import load_scenario
 
     run = campaign.runs[0]
     return load_scenario(campaign.scenario_path, {**campaign.overrides, **run.values}).duration_s
@@ -265,8 +265,8 @@ def machine_parallel_efficiency(quick=False):
 
 _RSS_CHILD = """
 import json, resource, sys, tempfile
-from cosim.runner import run_scenario
-from cosim.scenario import load_scenario
+from cosim.runs.runner import run_scenario
+from cosim.config.scenario import load_scenario
 sc = load_scenario(sys.argv[2], overrides={"scenario.duration_s": float(sys.argv[1])})
 with tempfile.TemporaryDirectory(prefix="cosim_bench_rss_") as tmp:
     result = run_scenario(sc, tmp + "/run", progress=False, write_report=False)

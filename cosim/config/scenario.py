@@ -7,7 +7,7 @@ naming the file, the dotted key and the reason, e.g.
 ``scenarios/x.toml: faults[0].rate_deg_s: must be > 0``.
 
 Angles in the file are in degrees (``*_deg``), as users write them; everything downstream converts
-with :mod:`cosim.units`. Times are seconds from the start of the run.
+with :mod:`cosim.infra.units`. Times are seconds from the start of the run.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from functools import cached_property
 from pathlib import Path
 
 from cosim import PROJECT_ROOT
-from cosim.errors import ScenarioError, read_json, read_toml
-from cosim.metrics import METRIC_NAMES
-from cosim.provenance import hash_object
+from cosim.infra.errors import ScenarioError, read_json, read_toml
+from cosim.analysis.metrics import METRIC_NAMES
+from cosim.infra.provenance import hash_object
 
 #: Surfaces a fault or an actuator override may name (mirrors the plant contract's SURFACES).
 SURFACES = ("elevator", "stabilizer")
@@ -102,7 +102,7 @@ BOUNDS = {
                              "maximum take-off mass 875,000 lb"),
     # 50 m/s (97 kt) is below a B747's stall speed at any mass, even with landing flaps (the clean
     # airframe at 263 t does not trim at 52, 55 or 60 m/s, measured); the mass-dependent stall is the
-    # trim's to find. 180 m/s is the harness monitor's vtas_max_mps (cosim/loop.py Monitor, ~350 kt
+    # trim's to find. 180 m/s is the harness monitor's vtas_max_mps (cosim/sim/loop.py Monitor, ~350 kt
     # TAS, near the B747-400's VMO of 365 KCAS at low altitude): a run above it is stopped at once.
     "initial.vtas_mps": Bound(50.0, 180.0, "m/s", "below 50 m/s no B747 mass can fly; the run monitor "
                               "stops a flight at 180 m/s", high_open=True),
@@ -604,7 +604,7 @@ def _controller(t, source):
 
 
 def _reference(t, duration_s, initial_fpa_deg, timing):
-    from cosim.references import paper_fpa_series
+    from cosim.sim.references import paper_fpa_series
 
     prefilter = t.choice("prefilter", PREFILTERS, "second_order")
     if prefilter == "none":
@@ -816,7 +816,7 @@ def _check_artifact(t, path):
 
 def estimate_run_bytes(scenario):
     """Memory a run of ``scenario`` needs at its peak (bytes), from the recorder layout of
-    ``cosim.loop.fly`` and the merged table of ``cosim.runner.fly_scenario``.
+    ``cosim.sim.loop.fly`` and the merged table of ``cosim.runs.runner.fly_scenario``.
 
     Every recorded value is a float64 (8 bytes). Per controller tick and per flight (three flights:
     airframe, fault-free twin, closed-loop linear twin) the recorder row, the flight's table and the
@@ -824,7 +824,7 @@ def estimate_run_bytes(scenario):
     the merged table gains the twins' columns, and writing it to parquet copies it once. Counted as
     if all were alive at once, so it errs high.
     """
-    from cosim.loop import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES, OUTPUT_NAMES
+    from cosim.sim.loop import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES, OUTPUT_NAMES
 
     rows = scenario.n_control_steps + 1
     frames = scenario.n_control_steps * scenario.timing.plant_steps_per_control + 1
@@ -839,7 +839,7 @@ def estimate_run_bytes(scenario):
     # per state, error_norm; its working arrays: the estimate twice, the true state, the error.
     table = 2 + n_out + n_meas + n_cmd + n_cmd + l + 3 + 2 * n + 1
     working = 4 * n
-    twin_signals = n_out + 1          # cosim.runner.TWIN_SIGNALS: the outputs and sigma, per twin
+    twin_signals = n_out + 1          # cosim.runs.runner.TWIN_SIGNALS: the outputs and sigma, per twin
     merged = table + len(LINEAR_NAMES) + 2 * twin_signals
     per_row = 3 * (recorder + table + working) + len(LINEAR_NAMES) + merged   # + merged: parquet copy
     # Replay: the frame positions (3), the model states (4), its outputs and the modal filters' work.

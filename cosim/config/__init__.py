@@ -1,0 +1,1 @@
+"""Configuration files: scenario and campaign schemas, validated into frozen objects."""

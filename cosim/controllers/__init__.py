@@ -1,0 +1,1 @@
+"""Controllers flown in the loop: the paper's ISM/UIO law."""

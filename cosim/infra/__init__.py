@@ -1,0 +1,1 @@
+"""Infrastructure: typed input errors, unit constants, atomic outputs, provenance, worker processes."""

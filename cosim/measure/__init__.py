@@ -1,0 +1,1 @@
+"""Measurements of the harness's own speed (``python -m cosim bench``)."""

@@ -1,0 +1,1 @@
+"""Runs: one scenario flown with its twins into a run folder."""
