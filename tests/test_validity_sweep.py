@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 
 from cosim.infra.units import DEG_PER_RAD
-from cosim.analysis.validity import DEFAULT_BOUND_DEG, departure, run_sweep
+from cosim.analysis.validity import DEFAULT_BOUND_DEG, departure
+from cosim.runs.sweep import run_sweep
 from test_nightly_helpers import write_scenario
 
 AMPLITUDES_DEG = (0.5, 2.0, 6.0)

@@ -48,7 +48,8 @@ import math
 import numpy as np
 
 from cosim.analysis.oscillation import N_CYCLES, sustained_oscillation
-from cosim.plants.interface import SURFACES
+from cosim.config.names import (HEALTH_METRICS, METRIC_NAMES, OSC_SIGNAL_UNITS, RUN_METRICS as _RUN_METRICS,
+                                SURFACE_METRICS as _SURFACE_METRICS, SURFACES)
 from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 
 
@@ -64,41 +65,16 @@ RATE_BOUND_WARNING_FRACTION = 0.1    # the shipped cases that fly as designed st
                                       # 1 deg/s stabilizer under the paper's allocation sits at 0.95+
 END_WINDOW_S = 5.0                    # window for the end-of-run FPA sag
 
-_RUN_METRICS = (
-    "fpa_max_error_deg",              # max |plant.fpa - ref.fpa|
-    "fpa_rms_error_deg",              # rms (plant.fpa - ref.fpa)
-    "fpa_end_sag_deg",                # mean (ref.fpa - plant.fpa) over the last END_WINDOW_S
-    "fpa_max_dev_from_nominal_deg",   # max |plant.fpa - nominal.fpa| (fault-free twin)
-    "fpa_rms_dev_from_nominal_deg",
-    "vtas_max_dev_mps",               # max |plant.vtas - airspeed command (trim airspeed)|
-    "altitude_change_m",              # last - first plant.altitude_m
-    "max_abs_sigma",                  # max |ctrl.sigma|
-    "obs_error_norm_final",           # obs.error_norm at the last row
-    "lin_vs_nonlin_fpa_rms_deg",      # rms (plant.fpa - linear.fpa), lock-step linear model
-    "lin_vs_nonlin_fpa_max_deg",
-    "lin_cl_vs_nonlin_fpa_rms_deg",   # rms (plant.fpa - linear_cl.fpa), closed-loop linear model
-    "lin_cl_vs_nonlin_fpa_max_deg",
-)
-_SURFACE_METRICS = (
-    "rate_saturation_fraction",
-    "position_saturation_fraction",
-    "chatter_reversals_per_s",
-    "chatter_peak_reversals_per_s",
-    "cmd_chatter_reversals_per_s",
-    "cmd_chatter_peak_reversals_per_s",
-    "max_rate_deg_s",
-)
-
-#: Signals measured for sustained oscillations: name -> (unit of the amplitude, default amplitude
-#: limit in that unit, why). The detection floor is OSC_FLOOR_FRACTION of the limit.
-OSC_SIGNALS = {
-    "fpa_error": ("deg", 0.25, "half the 0.5 deg band the paper cases hold the FPA to (fpa_max_dev_from_"
-                               "nominal_deg); no shipped passing scenario shows one"),
-    "q": ("deg_s", 0.5, "at the 0.5 Hz mode of the runaway cases a 1 deg elevator swing moves q by "
-                        "~0.21 deg/s (measured, campaigns/runaway_envelope.toml 4 deg/s rows); no shipped "
-                        "passing scenario shows one"),
-    **{name: ("deg", 1.0, "twice the largest in a shipped passing scenario: stab_runaway's elevator and "
-                          "its command, +-0.51 deg at 0.48 Hz")
+#: Default amplitude limit of each signal measured for sustained oscillations, in the signal's unit
+#: (cosim.config.names.OSC_SIGNAL_UNITS), and why. The detection floor is OSC_FLOOR_FRACTION of it.
+_OSC_LIMITS = {
+    "fpa_error": (0.25, "half the 0.5 deg band the paper cases hold the FPA to (fpa_max_dev_from_"
+                        "nominal_deg); no shipped passing scenario shows one"),
+    "q": (0.5, "at the 0.5 Hz mode of the runaway cases a 1 deg elevator swing moves q by "
+                "~0.21 deg/s (measured, campaigns/runaway_envelope.toml 4 deg/s rows); no shipped "
+                "passing scenario shows one"),
+    **{name: (1.0, "twice the largest in a shipped passing scenario: stab_runaway's elevator and "
+                    "its command, +-0.51 deg at 0.48 Hz")
        for s in SURFACES for name in (s, f"{s}_cmd")},
 }
 #: Oscillations of less than a tenth of their limit are not reported (amplitude 0): measured a tenth
@@ -114,15 +90,9 @@ OSC_GROWTH_LIMIT = 0.05
 #: controller asking for authority the surface does not have is not.
 BEYOND_TRAVEL_FRACTION_LIMIT = 0.01
 
-_PLANT_OSC_METRICS = tuple(name for sig, (unit, _, _) in OSC_SIGNALS.items()
-                           for name in (f"{sig}_osc_amplitude_{unit}", f"{sig}_osc_freq_hz", f"{sig}_osc_growth"))
-_AUTHORITY_METRICS = tuple(f"{s}_cmd_beyond_travel_{m}" for s in SURFACES for m in ("fraction", "max_deg"))
-#: The oscillation and authority metrics, on the airframe and (``nominal_``) on the fault-free twin.
-HEALTH_METRICS = tuple(p + m for p in ("", "nominal_") for m in _PLANT_OSC_METRICS + _AUTHORITY_METRICS)
-
-#: Every metric name a scenario's [thresholds] may use (scenario.py validates against this).
-METRIC_NAMES = (_RUN_METRICS + tuple(f"{s}_{m}" for s in SURFACES for m in _SURFACE_METRICS)
-                + HEALTH_METRICS)
+#: Signals measured for sustained oscillations: name -> (unit of the amplitude, default amplitude
+#: limit in that unit, why).
+OSC_SIGNALS = {sig: (unit, *_OSC_LIMITS[sig]) for sig, unit in OSC_SIGNAL_UNITS.items()}
 
 
 def _default_thresholds():

@@ -5,18 +5,18 @@ A run's table holds the airframe's response (``plant.*``) and the lock-step line
 start, so the gap between them is model error and nonlinearity alone. This module finds when that gap
 first leaves a stated tolerance band, by how much, and the flight condition then; and, over a sweep of
 FPA-step amplitudes or fault magnitudes, the amplitude at which the prediction error exceeds a stated
-bound (the validity envelope).
+bound (the validity envelope). Flying that sweep is orchestration: :mod:`cosim.runs.sweep`.
 
-All functions but :func:`run_sweep` are pure functions of tables and numbers.
+Every function here is a pure function of tables and numbers.
 """
 
 import math
-from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
+from cosim.analysis.metrics import POSITION_SATURATION_TOL_RAD, RATE_SATURATION_FRACTION
 from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.plants.interface import SURFACES
 
 #: Signals compared, as (airframe column, lock-step linear column, unit label for degrees-scaled output).
 SIGNALS = {
@@ -40,14 +40,8 @@ DEFAULT_BANDS = {
 #: Default bound for the sweep's envelope: the maximum FPA prediction error, in degrees (same 10 % of 3 deg).
 DEFAULT_BOUND_DEG = 0.3
 
-#: A surface counts as rate-saturated when it moves at 95 % or more of its rate limit: the one-step finite
-#: difference of a rate-limited actuator reads the limit itself, less a few percent while its lag settles.
-RATE_SATURATION_FRACTION = 0.95
-
-#: A surface counts as position-saturated within 0.5 % of its travel of a stop (rounding of the clip).
-POSITION_SATURATION_FRACTION = 0.005
-
-SURFACES = ("elevator", "stabilizer")
+#: Saturation is judged as the run's metrics judge it (one report cannot contradict itself): rate-saturated
+#: at RATE_SATURATION_FRACTION of the rate limit, position-saturated within POSITION_SATURATION_TOL_RAD of a stop.
 
 
 def _angle(signal):
@@ -114,7 +108,7 @@ def flight_condition(table, index, limits=None, window_s=1.0):
         if lim is not None:
             get = (lambda k: lim[k]) if isinstance(lim, dict) else (lambda k: getattr(lim, k))
             lo, hi, rate_limit = float(get("min_rad")), float(get("max_rad")), float(get("rate_limit_rad_s"))
-            margin = POSITION_SATURATION_FRACTION * (hi - lo)
+            margin = POSITION_SATURATION_TOL_RAD
             at_rate = np.abs(rate) >= RATE_SATURATION_FRACTION * rate_limit
             at_stop = (pos <= lo + margin) | (pos >= hi - margin)
             info.update(rate_saturated=bool(at_rate[index]), position_saturated=bool(at_stop[index]),
@@ -231,75 +225,3 @@ def validity_envelope(amplitudes, errors, bound):
         crossing = a[i]  # a diverged point: the crossing lies between a[i-1] and a[i]; report the upper end
     return {"envelope": float(crossing), "kind": "crossed", "between": [float(a[i - 1]), float(a[i])],
             "bound": float(bound)}
-
-
-# -- the sweep runner ----------------------------------------------------------------------------------
-
-#: Default FPA-step amplitudes of the sweep, degrees.
-DEFAULT_FPA_AMPLITUDES_DEG = (0.5, 1.0, 2.0, 3.0, 5.0, 7.5, 10.0)
-
-
-def _sweep_point(task):
-    """Fly one sweep point (in a worker process) and return its prediction errors."""
-    from cosim.runs.runner import run_scenario
-    from cosim.config.scenario import load_scenario
-
-    scenario = load_scenario(task["path"], overrides={task["key"]: task["amplitude"]})
-    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=False)
-    row = {"amplitude": task["amplitude"], "status": result.status, "reason": result.reason,
-           "run_dir": str(result.run_dir)}
-    table = pd.read_parquet(Path(result.run_dir) / "timeseries.parquet")
-    row["max_error_deg"], row["rms_error_deg"] = prediction_error_deg(table)
-    dep = departure(table)
-    row["first_exit_time_s"] = None if dep["first"] is None else dep["first"]["first_exit_time_s"]
-    row["first_exit_signal"] = None if dep["first"] is None else dep["first"]["signal"]
-    return row
-
-
-def run_sweep(scenario_path, key, amplitudes, out_dir, bound_deg=DEFAULT_BOUND_DEG, workers=None):
-    """Fly a scenario at each amplitude of one key and find the validity envelope.
-
-    Parameters
-    ----------
-    scenario_path : path
-        Base scenario (TOML).
-    key : str
-        Dotted scenario key swept through ``load_scenario`` overrides, e.g. ``reference.fpa[0].fpa_deg``
-        (an FPA step amplitude) or ``faults[0].effectiveness`` / ``faults[0].target_deg`` (fault magnitude).
-    amplitudes : sequence of float
-        Values of ``key``, in order of increasing severity (see :func:`validity_envelope`).
-    out_dir : path
-        Run folders go to ``out_dir/point_<i>``; ``sweep.json`` summarises.
-    bound_deg : float
-        The stated bound on the maximum FPA prediction error, degrees.
-    workers : int, optional
-        Parallel workers (cosim.infra.parallel's default when None).
-
-    Returns
-    -------
-    dict
-        ``{key, bound_deg, points: [...], envelope: {...}}``; a point whose run crashed carries
-        ``status = "error"`` and a NaN error (counted as outside the bound).
-    """
-    from cosim.infra.outputs import write_json_atomic
-    from cosim.infra.parallel import map_tasks
-    from cosim.config.scenario import load_scenario
-
-    load_scenario(scenario_path, overrides={key: amplitudes[0]})  # bad key or value: refused up front
-    out_dir = Path(out_dir)
-    tasks = [{"path": str(scenario_path), "key": key, "amplitude": float(a), "run_dir": str(out_dir / f"point_{i}")}
-             for i, a in enumerate(amplitudes)]
-    points = [None] * len(tasks)
-    for outcome in map_tasks(_sweep_point, tasks, workers=workers):
-        task = outcome.task
-        if outcome.ok:
-            points[outcome.index] = outcome.value
-        else:
-            points[outcome.index] = ({"amplitude": task["amplitude"], "status": "error", "reason": outcome.error,
-                           "max_error_deg": math.nan, "rms_error_deg": math.nan, "first_exit_time_s": None,
-                           "first_exit_signal": None, "run_dir": None})
-    envelope = validity_envelope([p["amplitude"] for p in points], [p["max_error_deg"] for p in points], bound_deg)
-    result = {"scenario": str(scenario_path), "key": key, "bound_deg": float(bound_deg), "points": points,
-              "envelope": envelope}
-    write_json_atomic(out_dir / "sweep.json", result)
-    return result

@@ -51,7 +51,8 @@ def main(args):
         raise InputError("--workers", "", "must be at least 1")
     sweep = None
     if args.sweep is not None:
-        from cosim.analysis.validity import DEFAULT_BOUND_DEG, DEFAULT_FPA_AMPLITUDES_DEG
+        from cosim.analysis.validity import DEFAULT_BOUND_DEG
+        from cosim.runs.sweep import DEFAULT_FPA_AMPLITUDES_DEG
 
         amplitudes = DEFAULT_FPA_AMPLITUDES_DEG
         if args.sweep_amplitudes:

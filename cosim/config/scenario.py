@@ -22,16 +22,17 @@ from pathlib import Path
 
 from cosim import PROJECT_ROOT
 from cosim.infra.errors import ScenarioError, read_json, read_toml
-from cosim.analysis.metrics import METRIC_NAMES
+from cosim.config.names import (CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, METRIC_NAMES, OBS_NAMES, OUTPUT_NAMES,
+                                SURFACES)
+from cosim.config.reference import (DEFAULT_PREFILTER_TAU_S, PREFILTERS, FpaStep, ReferenceSpec,
+                                    paper_fpa_series)
 from cosim.infra.provenance import hash_object
+from cosim.infra.units import TIME_EPS_S as _TIME_EPS_S
 
-#: Surfaces a fault or an actuator override may name (mirrors the plant contract's SURFACES).
-SURFACES = ("elevator", "stabilizer")
 FAULT_KINDS = ("jam", "runaway", "hardover", "loss_of_effectiveness", "airframe_damage")
 GAINS = ("paper", "synthesized")
-PREFILTERS = ("second_order", "first_order", "none")
 TURBULENCE_KINDS = ("milspec", "tustin")
-NOISE_SIGNALS = ("q_rad_s", "vtas_mps", "theta_rad")   # the measured outputs of the paper's y (Section 4)
+NOISE_SIGNALS = MEAS_NAMES          # the measured outputs of the paper's y (Section 4)
 STOPS = ("max", "min")
 
 #: Keys each fault kind accepts besides ``kind``, ``start_s`` and ``end_s``.
@@ -57,8 +58,6 @@ PAPER_RHO = 2.0                   # Section 4.1: "the modulation gain is chosen 
 # sweep campaigns/config_study*.toml by criteria stated before it was read (scenarios/README.md).
 DEFAULT_DELTA = 0.25
 DEFAULT_DAMAGE_FRACTION = 0.1     # Section 4: "a 10% change in the aerodynamic coefficients" (A^delta)
-DEFAULT_PREFILTER_TAU_S = 2.0
-_TIME_EPS_S = 1e-9                # tolerance when comparing times that are sums of decimal inputs
 
 
 @dataclass(frozen=True)
@@ -204,26 +203,6 @@ class ControllerSpec:
     delta: float = DEFAULT_DELTA
     adaptive_rho: bool = False
     artifact: str | None = None
-
-
-@dataclass(frozen=True)
-class FpaStep:
-    """From ``time_s`` on, the raw FPA command is ``fpa_deg`` (absolute flight-path angle)."""
-    time_s: float
-    fpa_deg: float
-
-
-@dataclass(frozen=True)
-class ReferenceSpec:
-    """The FPA command series and its prefilter.
-
-    ``initial_fpa_deg`` (copied from ``[initial]``) is the command before the first step and the
-    prefilter's rest state at t = 0. The airspeed command is the trim airspeed.
-    """
-    fpa: tuple[FpaStep, ...]
-    prefilter: str = "second_order"
-    prefilter_tau_s: float = DEFAULT_PREFILTER_TAU_S
-    initial_fpa_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -604,8 +583,6 @@ def _controller(t, source):
 
 
 def _reference(t, duration_s, initial_fpa_deg, timing):
-    from cosim.sim.references import paper_fpa_series
-
     prefilter = t.choice("prefilter", PREFILTERS, "second_order")
     if prefilter == "none":
         if t.has("prefilter_tau_s"):
@@ -816,7 +793,7 @@ def _check_artifact(t, path):
 
 def estimate_run_bytes(scenario):
     """Memory a run of ``scenario`` needs at its peak (bytes), from the recorder layout of
-    ``cosim.sim.loop.fly`` and the merged table of ``cosim.runs.runner.fly_scenario``.
+    ``cosim.sim.loop.fly`` (its signal names: :mod:`cosim.config.names`) and the merged table of ``cosim.runs.runner.fly_scenario``.
 
     Every recorded value is a float64 (8 bytes). Per controller tick and per flight (three flights:
     airframe, fault-free twin, closed-loop linear twin) the recorder row, the flight's table and the
@@ -824,8 +801,6 @@ def estimate_run_bytes(scenario):
     the merged table gains the twins' columns, and writing it to parquet copies it once. Counted as
     if all were alive at once, so it errs high.
     """
-    from cosim.sim.loop import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES, OUTPUT_NAMES
-
     rows = scenario.n_control_steps + 1
     frames = scenario.n_control_steps * scenario.timing.plant_steps_per_control + 1
     n, l = len(OBS_NAMES), 1          # the design's states and sliding channels (the paper's: 5, 1)

@@ -25,8 +25,8 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-#: Measured plant signals the controller reads (absolute values); x_r is the controller's own state.
-MEAS_NAMES = ("q_rad_s", "vtas_mps", "theta_rad")
+from cosim.config.names import MEAS_NAMES
+
 #: Commands the controller returns, absolute, in the plants' INPUT_NAMES order.
 COMMAND_NAMES = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
 #: fixed rho, the adaptive rho of (47) and (50), or the linear law alone (rho = 0).

@@ -22,3 +22,9 @@ def deg2rad(angle_deg):
 def rad2deg(angle_rad):
     """Radians to degrees (works on scalars and numpy arrays)."""
     return angle_rad * DEG_PER_RAD
+
+
+#: Tolerance when comparing times (seconds) that are sums of decimal inputs: a step, a fault onset or
+#: an end at time t is taken at the first sample >= t - TIME_EPS_S. 1e-9 s is far below any period
+#: (>= 1/1200 s) and far above the round-off of summing a run's periods (~1e-12 s over an hour).
+TIME_EPS_S = 1e-9

@@ -288,7 +288,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         Worker processes (default: the local core count).
     sweep : dict, optional
         ``{scenario, key, amplitudes, bound_deg}``: after the night, fly an amplitude sweep of the named
-        scenario (see :func:`cosim.analysis.validity.run_sweep`) into ``out_dir/validity_sweep`` and show its
+        scenario (see :func:`cosim.runs.sweep.run_sweep`) into ``out_dir/validity_sweep`` and show its
         validity envelope in the index. Not recorded in the history (it is not a scenario verdict).
     force : bool
         Write into an ``out_dir`` that is not a night folder of the harness, keeping every file in it
@@ -354,7 +354,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         summary = _write_outputs(out_dir, store, entries, changes, accepted=accepted)
         if sweep is None:
             return summary
-        from cosim.analysis.validity import run_sweep
+        from cosim.runs.sweep import run_sweep
 
         # After the night's own outputs, so an interrupted sweep leaves the night's summary whole.
         print(f"validity sweep of {sweep['scenario']} over {sweep['key']}", file=log, flush=True)

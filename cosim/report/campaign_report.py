@@ -13,9 +13,7 @@ Figures, for the report's ``x`` and ``y`` parameters and ``metric``:
 
 from __future__ import annotations
 
-import base64
 import html
-import io
 import math
 
 import numpy as np
@@ -58,9 +56,8 @@ def write_campaign_report(path, table, campaign, manifest):
     manifest : dict
         The campaign manifest (provenance, executor, state), shown at the end.
     """
-    import matplotlib
+    from cosim.report.figures import img_tag   # matplotlib (Agg) only when a report is written
 
-    matplotlib.use("Agg")
     report = campaign["report"]
     x, y, metric = report["x"], report["y"], report["metric"]
     verdict = verdicts(table)
@@ -86,8 +83,7 @@ def write_campaign_report(path, table, campaign, manifest):
     if metric not in table.columns:
         parts.append(f"<p><b>No run reported the metric {html.escape(metric)}</b>; no envelope figure.</p>")
     for title, png in figures:
-        parts.append(f"<h2>{html.escape(title)}</h2><img alt='{html.escape(title)}' "
-                     f"src='data:image/png;base64,{base64.b64encode(png).decode('ascii')}'>")
+        parts.append(f"<h2>{html.escape(title)}</h2>{img_tag(png, title)}")
     parts.append(_reasons_table(table[verdict == "fail"], campaign["keys"]))
     failed = table[verdict == "run failed"]
     if len(failed):
@@ -139,6 +135,7 @@ def _reasons_table(failing, keys):
 
 
 def _map_figure(table, x, y, values, metric, campaign):
+    from cosim.report.figures import png_bytes   # sets the Agg backend first
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
@@ -155,10 +152,11 @@ def _map_figure(table, x, y, values, metric, campaign):
     fig.colorbar(mesh, ax=ax, label=metric + _worst_note(campaign, x, y))
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _verdict_figure(table, x, y, verdict, campaign):
+    from cosim.report.figures import png_bytes   # sets the Agg backend first
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
@@ -178,10 +176,11 @@ def _verdict_figure(table, x, y, verdict, campaign):
     ax.set_ylabel(y or "")
     ax.set_title("verdict" + _worst_note(campaign, x, y))
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _line_figure(table, x, values, metric):
+    from cosim.report.figures import png_bytes   # sets the Agg backend first
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -190,7 +189,7 @@ def _line_figure(table, x, values, metric):
     ax.set_xlabel(x)
     ax.set_ylabel(metric)
     ax.grid(True, alpha=0.3)
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _worst_grid(xcol, ycol, values):
@@ -218,15 +217,6 @@ def _worst_note(campaign, x, y):
 
 def _missing(value):
     return value is None or (isinstance(value, float) and math.isnan(value))
-
-
-def _png(fig):
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
 
 
 def _tr(label, value):

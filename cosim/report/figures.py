@@ -8,6 +8,8 @@ table does not have is left out of its panel.
 
 from __future__ import annotations
 
+import base64
+import html
 import io
 
 import matplotlib
@@ -31,12 +33,18 @@ LABELS = {"ref": "reference (prefiltered)", "plant": "airframe (JSBSim)", "nomin
           "ctrl": "controller output"}
 
 
-def png_bytes(fig):
+def png_bytes(fig, dpi=DPI):
     """Render and close a figure; PNG bytes."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
+
+
+def img_tag(png, alt):
+    """An <img> element holding ``png`` (PNG bytes) inline as base64, for a self-contained page."""
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img class="figure" alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
 def _has(table, name):

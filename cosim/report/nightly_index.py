@@ -15,7 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from cosim.infra.outputs import write_text_atomic  # noqa: E402
-from cosim.report.validity_figures import envelope_html, img_tag, png_base64  # noqa: E402
+from cosim.report.figures import img_tag, png_bytes  # noqa: E402
+from cosim.report.validity_figures import envelope_html  # noqa: E402
 
 VERDICT_COLOURS = {"pass": "#cfeecf", "improved": "#b6e3ff", "regressed": "#ffd59e", "fail": "#ffb3b3",
                    "xfail": "#e6e6e6", "fixed?": "#fff3a0"}
@@ -145,7 +146,7 @@ def _validity_html(scenarios):
         ax.axvline(band, color="tab:red", ls="--", label=f"band ±{band:.2g}°")
         ax.set_xlabel("max |airframe − lock-step linear| FPA [deg]")
         ax.legend(fontsize=7)
-        out += img_tag(png_base64(fig), "FPA prediction error per scenario")
+        out += img_tag(png_bytes(fig), "FPA prediction error per scenario")
     return out
 
 
@@ -184,7 +185,7 @@ def _trend_figures(trends, colours):
         ax.set_xlabel("night", fontsize=7)
         ax.tick_params(labelsize=6)
         ax.xaxis.get_major_locator().set_params(integer=True)
-        figures.append(img_tag(png_base64(fig, dpi=80), f"trend of {metric}"))
+        figures.append(img_tag(png_bytes(fig, dpi=80), f"trend of {metric}"))
     return figures
 
 

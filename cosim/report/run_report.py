@@ -8,7 +8,6 @@ oscillation evidence, chatter evidence), every metric, and the provenance (scena
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 import math
@@ -225,14 +224,13 @@ def _metrics_table(metrics):
 
 
 def _figure(make, title):
-    from cosim.report.figures import png_bytes
+    from cosim.report.figures import img_tag, png_bytes
 
     try:
         png = png_bytes(make())
     except Exception as exc:   # a figure must not cost the run its folder; say what went wrong
         return f"<p class='fail'>figure '{_e(title)}' could not be drawn: {_e(type(exc).__name__)}: {_e(exc)}</p>"
-    data = base64.b64encode(png).decode("ascii")
-    return f"<img alt='{_e(title)}' src='data:image/png;base64,{data}'>"
+    return img_tag(png, title)
 
 
 def _section(make, title):

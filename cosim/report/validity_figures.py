@@ -3,9 +3,7 @@
 Figures are matplotlib (Agg) PNGs embedded as base64, so every page stays one self-contained file.
 """
 
-import base64
 import html
-import io
 import math
 
 import matplotlib
@@ -15,22 +13,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cosim.infra.units import DEG_PER_RAD  # noqa: E402
+from cosim.report.figures import img_tag, png_bytes  # noqa: E402
 
-__all__ = ["png_base64", "img_tag", "departure_figure", "envelope_figure", "departure_table_html", "robustness_section_html",
+__all__ = ["departure_figure", "envelope_figure", "departure_table_html", "robustness_section_html",
            "envelope_html", "validity_section_html"]
-
-
-def png_base64(fig, dpi=90):
-    """Render a figure to PNG and return it base64-encoded (the figure is closed)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def img_tag(data, alt):
-    """An <img> element holding a base64 PNG."""
-    return f'<img class="figure" alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
 def departure_figure(table, result):
@@ -46,7 +32,7 @@ def departure_figure(table, result):
     Returns
     -------
     str
-        The figure as base64 PNG.
+        The figure as PNG bytes.
     """
     t = table["time_s"].to_numpy(dtype=float)
     plant = table["plant.fpa_rad"].to_numpy(dtype=float) * DEG_PER_RAD
@@ -70,13 +56,13 @@ def departure_figure(table, result):
     ax2.set_xlabel("time [s]")
     ax1.legend(fontsize=7, loc="best")
     ax1.set_title("Linearization validity: FPA against the lock-step linear prediction", fontsize=9)
-    return png_base64(fig)
+    return png_bytes(fig)
 
 
 def envelope_figure(sweep):
-    """Prediction error against amplitude, the stated bound and the validity envelope (base64 PNG).
+    """Prediction error against amplitude, the stated bound and the validity envelope (PNG bytes).
 
-    ``sweep`` is :func:`cosim.analysis.validity.run_sweep`'s result (``points``, ``bound_deg``, ``envelope``, ``key``).
+    ``sweep`` is :func:`cosim.runs.sweep.run_sweep`'s result (``points``, ``bound_deg``, ``envelope``, ``key``).
     """
     pts = sweep["points"]                       # in order of increasing severity, as swept
     a = np.array([p["amplitude"] for p in pts], dtype=float)
@@ -98,7 +84,7 @@ def envelope_figure(sweep):
     ax.set_ylabel("FPA prediction error [deg]")
     ax.set_title("Validity envelope of the linear design model", fontsize=9)
     ax.legend(fontsize=7)
-    return png_base64(fig)
+    return png_bytes(fig)
 
 
 def _num(value, fmt="{:.3g}"):
@@ -169,7 +155,7 @@ def validity_section_html(table, bands=None, limits=None, sweep=None, result=Non
     bands, limits : dict, optional
         Passed to :func:`cosim.analysis.validity.departure` (tolerance bands; surface limits for saturation flags).
     sweep : dict, optional
-        A :func:`cosim.analysis.validity.run_sweep` result to show its envelope figure too.
+        A :func:`cosim.runs.sweep.run_sweep` result to show its envelope figure too.
     result : dict, optional
         A precomputed departure result (computed from ``table`` when None).
 

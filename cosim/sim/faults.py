@@ -23,14 +23,13 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.infra.errors import ScenarioError
-from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
+from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG, TIME_EPS_S as _TIME_EPS_S   # onset: first t >= start_s - eps
 
 #: Index of each surface in the plant's command vector (INPUT_NAMES order) and in ``positions``.
 _INPUT_INDEX = {"elevator": 0, "stabilizer": 1}
 
 JAM_REACHED_TOL_RAD = 0.01 * RAD_PER_DEG   # 0.01 deg: far below any effect on the flight, and a
                                            # first-order lag of 0.05 s gets there within ~0.3 s
-_TIME_EPS_S = 1e-9                         # onset at the first step t >= start_s - eps
 _LIMIT_TOL_RAD = 1e-9
 
 _PENDING, _ACTIVE, _RELEASED = 0, 1, 2

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.config.names import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES
 from cosim.plants.interface import OUTPUT_NAMES
 from cosim.sim.record import Recorder
 from cosim.infra.units import RAD_PER_DEG
@@ -40,11 +41,7 @@ _POS = slice(_OUT["elevator_rad"], _OUT["epr"] + 1)          # [elevator, stabil
 _SURF = slice(_OUT["elevator_rad"], _OUT["stabilizer_rad"] + 1)
 _I_Q, _I_VTAS, _I_THETA = _OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]
 _I_ALPHA, _I_ALT = _OUT["alpha_rad"], _OUT["altitude_m"]
-LINEAR_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m")
 _LIN = [_OUT[name] for name in LINEAR_NAMES]
-CMD_NAMES = ("elevator_rad", "stabilizer_rad", "epr")
-MEAS_NAMES = ("q_rad_s", "vtas_mps", "theta_rad")      # what the controller reads (with any noise)
-OBS_NAMES = ("x_r", "q_rad_s", "vtas_mps", "alpha_rad", "theta_rad")
 
 
 @dataclass(frozen=True)

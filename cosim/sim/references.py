@@ -13,6 +13,8 @@ step series passes through a prefilter before the controller sees it:
 Both filters are discretized exactly (zero-order hold) at the controller period, so the filtered
 reference is the continuous filter's response to the sampled step series, without discretization
 error. The airspeed command is the trim airspeed (held constant, as in the paper).
+
+The command series itself (the types and the paper's series) is data: :mod:`cosim.config.reference`.
 """
 
 from __future__ import annotations
@@ -22,36 +24,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from cosim.infra.units import RAD_PER_DEG
-
-_TIME_EPS_S = 1e-9   # a step at time_s is taken at the first sample t >= time_s - eps
-
-
-def paper_fpa_series(duration_s, base_deg=0.0, step_deg=3.0, first_s=5.0, climb_s=20.0, level_s=10.0):
-    """The paper's kind of FPA series: climb at ``base + step`` for ``climb_s``, level for ``level_s``, repeat.
-
-    Parameters
-    ----------
-    duration_s : float
-        Run length; steps at or after it are left out.
-    base_deg, step_deg : float
-        Level FPA and the size of each climb command (3 degrees in the paper, Section 4.1), degrees.
-    first_s, climb_s, level_s : float
-        Time of the first command and the lengths of the climb and level segments, seconds.
-
-    Returns
-    -------
-    tuple of cosim.config.scenario.FpaStep
-    """
-    from cosim.config.scenario import FpaStep
-
-    steps, t, climbing = [], first_s, True
-    while t < duration_s - _TIME_EPS_S:
-        steps.append(FpaStep(t, base_deg + step_deg if climbing else base_deg))
-        t += climb_s if climbing else level_s
-        climbing = not climbing
-    return tuple(steps)
-
+from cosim.config.reference import FpaStep, ReferenceSpec, paper_fpa_series  # noqa: F401 (re-exported)
+from cosim.infra.units import RAD_PER_DEG, TIME_EPS_S as _TIME_EPS_S
 
 def prefilter_matrices(kind, tau_s, dt_s):
     """Exact zero-order-hold discretization of the prefilter.
@@ -85,7 +59,7 @@ class FpaReference:
 
     Parameters
     ----------
-    spec : cosim.config.scenario.ReferenceSpec
+    spec : cosim.config.reference.ReferenceSpec
         Steps (absolute FPA, degrees), prefilter kind and time constant, initial FPA.
     dt_s : float
         Controller period, seconds.
