@@ -6,7 +6,7 @@ Budget: ~1 s (files only).
 import pandas as pd
 
 from cosim.campaign.store import ResultStore
-from cosim.campaign.worker import flatten_metrics
+from cosim.campaign.worker import metrics_columns
 
 
 def row(rid, **extra):
@@ -36,8 +36,8 @@ def test_merge_writes_rows_in_campaign_order_atomically(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
-def test_flatten_metrics_names_thresholds_and_keeps_scalars():
-    flat = flatten_metrics({"fpa_max_error_deg": 0.5, "passed": False, "chatter": {"elevator": "none"},
+def test_metrics_columns_name_thresholds_and_keep_scalars():
+    flat = metrics_columns({"fpa_max_error_deg": 0.5, "passed": False, "chatter": {"elevator": "none"},
                             "thresholds": {"fpa_max_error_deg": {"limit": 1.0, "value": 0.5, "pass": True}},
                             "status_time_s": None, "series": [1, 2]})
     assert flat == {"fpa_max_error_deg": 0.5, "passed": False, "chatter.elevator": "none",

@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from cosim.nightly.history import History, flatten_metrics
+from cosim.nightly.history import History, numeric_metrics
 
 
 def _night(history, values, state="complete"):
@@ -57,5 +57,5 @@ def test_baseline_acceptance_is_recorded_with_when_and_why(tmp_path):
 
 
 def test_flatten_keeps_numbers_and_names_nested_ones():
-    flat = flatten_metrics({"a": 1, "b": {"c": 2.5, "d": "text"}, "e": True, "thresholds": {"a": 1}, "f": None})
+    flat = numeric_metrics({"a": 1, "b": {"c": 2.5, "d": "text"}, "e": True, "thresholds": {"a": 1}, "f": None})
     assert flat == {"a": 1.0, "b.c": 2.5}

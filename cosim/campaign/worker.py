@@ -69,7 +69,7 @@ def execute_run(task):
     dict
         ``run_id``, each varied value under its scenario key, ``status`` and ``reason`` (from the run,
         or ``"failed"`` and the exception when the run could not be flown), ``worker_lost`` (False
-        here), ``scenario_hash`` (the run's scenario as parsed, defaults included), every metric flattened (:func:`flatten_metrics`), ``wall_s`` (wall-clock seconds of
+        here), ``scenario_hash`` (the run's scenario as parsed, defaults included), every metric flattened (:func:`metrics_columns`), ``wall_s`` (wall-clock seconds of
         this run in this worker) and ``worker`` (``hostname:pid``).
     """
     started, cpu_started = time.perf_counter(), time.process_time()
@@ -94,7 +94,7 @@ def execute_run(task):
         row["status"] = str(status)
         row["reason"] = "" if reason is None else str(reason)
         metrics = {k: v for k, v in (metrics or {}).items() if k not in ("status", "reason")}
-        row.update(flatten_metrics(metrics))   # status and reason are the run's, already in the row
+        row.update(metrics_columns(metrics))   # status and reason are the run's, already in the row
     except Exception as exc:  # a crashed run is a recorded result; the campaign goes on
         row["status"] = "failed"
         row["reason"] = f"{type(exc).__name__}: {exc}"
@@ -117,8 +117,10 @@ def failure_row(task, reason, worker="", wall_s=math.nan, worker_lost=False):
     return row
 
 
-def flatten_metrics(metrics, prefix=""):
-    """Nested metrics (as in ``metrics.json``) -> flat ``{dotted.name: scalar}``.
+def metrics_columns(metrics, prefix=""):
+    """Nested metrics (as in ``metrics.json``) -> flat ``{dotted.name: scalar}``, every value kept: the
+    metric columns of a campaign's ``results.parquet`` (the nightly's trend keeps the numbers only:
+    :func:`cosim.nightly.history.numeric_metrics`).
 
     The ``thresholds`` table becomes ``threshold.<name>.<field>`` (e.g. ``threshold.fpa_rmse_deg.pass``);
     lists and other non-scalars become JSON text so every value fits a parquet column.
@@ -129,7 +131,7 @@ def flatten_metrics(metrics, prefix=""):
         if not prefix and key == "thresholds":
             name = "threshold"
         if isinstance(value, dict):
-            flat.update(flatten_metrics(value, name + "."))
+            flat.update(metrics_columns(value, name + "."))
         elif value is None or isinstance(value, (bool, int, float, str)):
             flat[name] = value
         elif hasattr(value, "item") and getattr(value, "ndim", 1) == 0:

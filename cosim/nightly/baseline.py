@@ -26,7 +26,7 @@ import pandas as pd
 
 from cosim import PROJECT_ROOT
 from cosim.infra.errors import InputError
-from cosim.nightly.history import History, flatten_metrics, utc_now
+from cosim.nightly.history import History, numeric_metrics, utc_now
 from cosim.nightly.judge import DEFAULT_TOLERANCE, DEFAULT_TUBES
 from cosim.infra.outputs import atomic_folder, atomic_path, write_json_atomic
 
@@ -155,7 +155,7 @@ def _promote(item, night_dir, folder):
     return {
         "scenario_hash": item.get("scenario_hash"),
         "scenario_file": Path(item["source"]).name if item.get("source") else None,
-        "metrics": _finite_or_none(flatten_metrics(metrics)),
+        "metrics": _finite_or_none(numeric_metrics(metrics)),
         "tolerances": {"default": dict(DEFAULT_TOLERANCE)},
         "tubes": {c: DEFAULT_TUBES[c] for c in columns},
         "golden": golden_rel,

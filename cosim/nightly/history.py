@@ -230,8 +230,9 @@ def utc_now():
 NOT_METRICS = ("thresholds", "chatter", "twins", "status", "reason")
 
 
-def flatten_metrics(metrics, prefix=""):
-    """Numeric scalar metrics as ``{dotted_name: float}``.
+def numeric_metrics(metrics, prefix=""):
+    """Numeric scalar metrics as ``{dotted_name: float}``: what is trended and compared with a baseline
+    (a campaign's table keeps every value: :func:`cosim.campaign.worker.metrics_columns`).
 
     Nested dicts become dotted names; booleans, strings and the blocks in :data:`NOT_METRICS` are left
     out (the thresholds are judged, not trended).
@@ -242,7 +243,7 @@ def flatten_metrics(metrics, prefix=""):
             continue
         name = f"{prefix}{key}"
         if isinstance(value, dict):
-            flat.update(flatten_metrics(value, prefix=f"{name}."))
+            flat.update(numeric_metrics(value, prefix=f"{name}."))
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             flat[name] = float(value)
     return flat
@@ -356,7 +357,7 @@ class History:
             (night_id, name, scenario_hash, status, run_status, json.dumps(list(reasons)),
              json.dumps(metrics, default=str), None if run_dir is None else str(run_dir)))
         rows = [(cur.lastrowid, metric, value if math.isfinite(value) else None)
-                for metric, value in flatten_metrics(metrics).items()]
+                for metric, value in numeric_metrics(metrics).items()]
         self.db.executemany("INSERT INTO metric_values (result_id, metric, value) VALUES (?, ?, ?)", rows)
         self.db.commit()
         return cur.lastrowid

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.nightly.history import flatten_metrics
+from cosim.nightly.history import numeric_metrics
 from cosim.infra.units import RAD_PER_DEG
 
 #: Verdicts that let the night pass (exit status 0).
@@ -214,7 +214,7 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
     table, golden : pandas.DataFrame, optional
         Tonight's time series and the baseline's golden series (both needed for the tube check).
     """
-    flat = flatten_metrics(metrics)
+    flat = numeric_metrics(metrics)
     verdict = Verdict(name=name, status="pass")
     own = []
     if run_status != "ok":
