@@ -44,7 +44,15 @@ def _zeros_complex(pairs):
 
 
 def comparison_rows(model, coords, dp, data, synthesis):
-    """Rows ``{key, figure, paper, computed, tolerance, match, note}`` for one design."""
+    """Rows ``{key, figure, paper, computed, tolerance, match, note}`` for one design: the structure
+    of the design (Sections 3.1-3.2), the feedback gain F, gamma_a, and the small-gain bound."""
+    pr = model.printed
+    return (_structure_rows(model, coords, dp, data) + _gain_rows(model, coords, dp, data, synthesis)
+            + _gamma_a_rows(pr, data) + _small_gain_rows(pr, data, synthesis))
+
+
+def _structure_rows(model, coords, dp, data):
+    """B2 B2^T, G (16), E C B, the observer's and the invariant zeros, assumption A2."""
     pr = model.printed
     rows = []
     m = dp.B.shape[1]
@@ -77,7 +85,14 @@ def comparison_rows(model, coords, dp, data, synthesis):
                          f"{inv_z.size}: " + _fmt(inv_z.real), None, ok))
     rows.append(_row("A2", "rank(CB) = rank(B) = m", f"{m}", f"{data['assumptions']['details']['A2_rank_CB']}", None,
                      data["assumptions"]["details"]["A2_rank_CB"] == m))
+    return rows
 
+
+def _gain_rows(model, coords, dp, data, synthesis):
+    """The printed F's readings, the LQR cross-check and the synthesized F against the printed one."""
+    pr = model.printed
+    rows = []
+    G = data["G"]
     if "F" in pr:
         F_pr = np.atleast_2d(pr["F"])
         GCA = G @ dp.C @ dp.A
@@ -96,7 +111,12 @@ def comparison_rows(model, coords, dp, data, synthesis):
             rows.append(_row("F", "F: LMI (37),(41)-(43), physical x, vs printed F", F_pr, F_phys, PRINT_TOL,
                              _close(F_phys, F_pr, PRINT_TOL), "(37) solved at gamma_2 = "
                              f"{synthesis['solved_at_gamma_2']:.4f}, not at the printed bound"))
+    return rows
 
+
+def _gamma_a_rows(pr, data):
+    """gamma_a (25), (31) with A^delta on the physical and on the design coordinates."""
+    rows = []
     if "gamma_a" in pr:
         ga = data["gamma_a"]
         ga_p = data["gamma_a_A_delta_as_printed"]["value"]
@@ -107,6 +127,12 @@ def comparison_rows(model, coords, dp, data, synthesis):
         rows.append(_row("gamma_a_as_printed", "gamma_a (25),(31); A^delta on design x",
                          pr["gamma_a"], ga_p, PRINT_TOL, abs(ga_p - pr["gamma_a"]) <= PRINT_TOL,
                          f"= max ||Phi|| at w = {data['gamma_a_A_delta_as_printed']['w_max_Phi']} (a surface failed)"))
+    return rows
+
+
+def _small_gain_rows(pr, data, synthesis):
+    """The bound 1/gamma_a (34), the LMI (37) at it, and Proposition 1."""
+    rows = []
     if "gamma_2_bound" in pr:
         g_pr = pr["gamma_2_bound"]
         # the bound 1/gamma_a inherits gamma_a's rounding: d(1/g) = dg / g^2
@@ -117,29 +143,37 @@ def comparison_rows(model, coords, dp, data, synthesis):
             rows.append(_row(key, f"gamma_2 bound 1/gamma_a (34); {label}", g_pr, 1.0 / ga_val, tol_b,
                              abs(1.0 / ga_val - g_pr) <= tol_b))
         if synthesis is not None:
-            second = synthesis["scs_second_opinion"]
-            for key, g, status, which in (
-                    ("lmi_37_at_bound", synthesis["gamma_2_bound"], synthesis["status_at_bound"], "computed_bound"),
-                    ("lmi_37_at_printed_bound", synthesis["gamma_2_printed_bound"], synthesis["status_at_printed_bound"],
-                     "printed_bound")):
-                if g is None:
-                    continue
-                shown = status + (f" (SCS: {second[which]})" if which in second else "")
-                if which not in second and second and status != "optimal":
-                    other = next(iter(second))
-                    shown += f" (SCS {second[other]} at the larger bound)" if second[other] == "infeasible" else ""
-                rows.append(_row(key, f"LMI (37),(41)-(43) feasible at gamma_2 = {g:.4f}", "feasible", shown, None,
-                                 status == "optimal", "CLARABEL status of the feasibility problem"))
-            gmin = synthesis["smallest_feasible_gamma_2"]
-            if gmin is not None:
-                rows.append(_row("lmi_37_smallest_gamma", "smallest gamma_2 with (37),(41)-(43) feasible",
-                                 f"< {g_pr}", gmin, None, gmin < g_pr,
-                                 f"{synthesis['smallest_gamma_method']}; F, beta solved at "
-                                 f"{synthesis['gamma_slack']:g} x this = {synthesis['solved_at_gamma_2']:.4f}"))
+            rows += _lmi_rows(synthesis, g_pr)
         g2 = data["gamma_2"]
         rows.append(_row("proposition_1", "gamma_2 = ||G~_a||_inf (32) < 1/gamma_a (Prop. 1)", f"< {g_pr}", g2, None,
                          data["proposition_1_holds"], f"product gamma_2 gamma_a = {data['small_gain_product']:.4f}: "
                          "Proposition 1 (34) " + ("holds" if data["proposition_1_holds"] else "NOT certified")))
+    return rows
+
+
+def _lmi_rows(synthesis, g_pr):
+    """Feasibility of the LMI (37), (41)-(43) at the computed and the printed bound, and the smallest
+    gamma_2 (against the printed bound ``g_pr``)."""
+    rows = []
+    second = synthesis["scs_second_opinion"]
+    for key, g, status, which in (
+            ("lmi_37_at_bound", synthesis["gamma_2_bound"], synthesis["status_at_bound"], "computed_bound"),
+            ("lmi_37_at_printed_bound", synthesis["gamma_2_printed_bound"], synthesis["status_at_printed_bound"],
+             "printed_bound")):
+        if g is None:
+            continue
+        shown = status + (f" (SCS: {second[which]})" if which in second else "")
+        if which not in second and second and status != "optimal":
+            other = next(iter(second))
+            shown += f" (SCS {second[other]} at the larger bound)" if second[other] == "infeasible" else ""
+        rows.append(_row(key, f"LMI (37),(41)-(43) feasible at gamma_2 = {g:.4f}", "feasible", shown, None,
+                         status == "optimal", "CLARABEL status of the feasibility problem"))
+    gmin = synthesis["smallest_feasible_gamma_2"]
+    if gmin is not None:
+        rows.append(_row("lmi_37_smallest_gamma", "smallest gamma_2 with (37),(41)-(43) feasible",
+                         f"< {g_pr}", gmin, None, gmin < g_pr,
+                         f"{synthesis['smallest_gamma_method']}; F, beta solved at "
+                         f"{synthesis['gamma_slack']:g} x this = {synthesis['solved_at_gamma_2']:.4f}"))
     return rows
 
 

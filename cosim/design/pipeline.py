@@ -75,6 +75,8 @@ def build_design(gains="paper", model_path=None, use_cache=True):
 
 
 def _build(gains, model_path):
+    """The design of one gain set from the design model file: coordinates, G, E, the gains, the
+    observer, the robustness figures and the comparison with the paper's printed figures."""
     model = load_design_model(model_path)
     phys = augment(model)
     coords = design_coordinates(model, phys)
@@ -96,23 +98,7 @@ def _build(gains, model_path):
     ga_as_printed = gamma_a(dp, G, A_delta=model.A_delta)
     gamma_bound = 1.0 / ga["value"]
 
-    if gains == "paper":
-        if "F" not in model.printed:
-            raise DesignModelError(model.source, "printed.F", "missing: the paper gain set flies the printed F")
-        synthesis = None
-        F = printed_F_readings(model, coords)[PAPER_F_READING]
-        E, beta = E_printed, lmi_mod.BETA_MAX
-        solver = {"name": None, "status": "not solved: printed gains", "solve_time_s": 0.0, "synthesis": None,
-                  "beta_choice": _beta_evidence(dp, G, E, F)}
-    else:
-        synthesis = _synthesize(dp, G, E_norm, Q, R, gamma_bound, model.printed.get("gamma_2_bound"))
-        sol = synthesis["solution"]
-        F, E, beta = sol.F, E_norm, sol.beta
-        solver = {"name": lmi_mod.SOLVER, "status": sol.status, "solve_time_s": sol.solve_time_s,
-                  "gamma_2_lmi": sol.gamma_2, "objective_trace_Z": sol.objective, "kappa": sol.kappa,
-                  "margin": lmi_mod.MARGIN, "beta_max": lmi_mod.BETA_MAX,
-                  "synthesis": {k: v for k, v in synthesis.items() if k != "solution"}}
-
+    F, E, beta, solver, synthesis = _choose_gains(gains, model, coords, dp, G, E_printed, E_norm, Q, R, gamma_bound)
     lmi_solution = None
     if synthesis is not None:
         sol = synthesis["solution"]
@@ -142,6 +128,42 @@ def _build(gains, model_path):
         "augmented_eigenvalues": pairs(np.linalg.eigvals(Aa)),
         "assumptions": assumptions, "solver": solver, "lmi_solution": lmi_solution,
         "lqr": {"K": K_lqr, "source": "control.lqr(A, B_v, Q, R), design coordinates, v = -K x"},
+        **_model_record(model, coords, dp, adaptive),
+    }
+    table = comparison_rows(model, coords, dp, data, synthesis)
+    return Design(data=data, table=table)
+
+
+def _choose_gains(gains, model, coords, dp, G, E_printed, E_norm, Q, R, gamma_bound):
+    """The gain set: the paper's printed F and E (with beta at the synthesis' cap), or the LMI synthesis.
+
+    Returns
+    -------
+    F, E, beta, solver, synthesis
+        The gains in design coordinates, the solver record of the artifact, and the synthesis (None
+        for the printed gains).
+    """
+    if gains == "paper":
+        if "F" not in model.printed:
+            raise DesignModelError(model.source, "printed.F", "missing: the paper gain set flies the printed F")
+        F = printed_F_readings(model, coords)[PAPER_F_READING]
+        E, beta = E_printed, lmi_mod.BETA_MAX
+        solver = {"name": None, "status": "not solved: printed gains", "solve_time_s": 0.0, "synthesis": None,
+                  "beta_choice": _beta_evidence(dp, G, E, F)}
+        return F, E, beta, solver, None
+    synthesis = _synthesize(dp, G, E_norm, Q, R, gamma_bound, model.printed.get("gamma_2_bound"))
+    sol = synthesis["solution"]
+    solver = {"name": lmi_mod.SOLVER, "status": sol.status, "solve_time_s": sol.solve_time_s,
+              "gamma_2_lmi": sol.gamma_2, "objective_trace_Z": sol.objective, "kappa": sol.kappa,
+              "margin": lmi_mod.MARGIN, "beta_max": lmi_mod.BETA_MAX,
+              "synthesis": {k: v for k, v in synthesis.items() if k != "solution"}}
+    return sol.F, E_norm, sol.beta, solver, synthesis
+
+
+def _model_record(model, coords, dp, adaptive):
+    """The artifact's record of the design model it came from: coordinates, autothrottle, ISM settings,
+    the adaptive gains, the plant matrices and the provenance (in the artifact's key order)."""
+    return {
         "coordinates": {
             "T_x": coords.T_x, "T_y": coords.T_y, "T_u": coords.T_u,
             "x_phys_names": list(model.state_names), "y_phys_names": list(model.output_names),
@@ -161,8 +183,6 @@ def _build(gains, model_path):
         "operating_point": model.operating_point,
         "provenance": {"design_model_file": model.source, "design_model_sha256": hash_file(model.source), **stamp()},
     }
-    table = comparison_rows(model, coords, dp, data, synthesis)
-    return Design(data=data, table=table)
 
 
 def _beta_evidence(dp, G, E, F):
