@@ -73,7 +73,7 @@ def scenario(tmp_path):
 
 
 def pngs(page):
-    found = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", page)
+    found = re.findall(r"src=[\'\"]data:image/png;base64,([A-Za-z0-9+/=]+)[\'\"]", page)
     images = []
     for data in found:
         raw = base64.b64decode(data, validate=True)
