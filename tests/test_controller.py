@@ -168,33 +168,57 @@ def test_zero_deviation_holds_trim(design):
 
 @pytest.mark.parametrize("mode", ["fixed", "linear", "adaptive"])
 def test_stepper_is_step_to_the_last_bit(design, mode):
-    """The loop's stepper (state held inside, result written into a caller's buffer, commands
-    returned as floats) is the plain ``step`` recursion, bit for bit, in every mode."""
+    """The loop's stepper (state in a context the caller owns, result written into a caller's
+    buffer, commands returned as floats) is the plain ``step`` recursion, bit for bit, in every mode."""
     ys, refs = _signals(150)
     ctrl = Controller.from_design(design, TRIM, RATE_HZ, rho=None if mode == "adaptive" else 2.0,
                                   delta=0.05, mode=mode)
-    big = np.full(len(ctrl.result) + 7, np.nan)
-    result = big[5:5 + len(ctrl.result)]                  # a view inside a larger row, as the loop's
+    big = np.full(ctrl.result_size + 7, np.nan)
+    result = big[5:5 + ctrl.result_size]                  # a view inside a larger row, as the loop's
     x = ctrl.initial_state(ys[0])
-    ctrl.load_state(x)
-    step = ctrl.stepper(result)
+    context = ctrl.new_context(x, result=result)
+    step = ctrl.stepper(context)
     for k, (y, r) in enumerate(zip(ys, refs)):
         x_next, out = ctrl.step(k / RATE_HZ, x, y, r)
-        rho_plain = out.rho
-        ctrl.load_state(x)                                # step() shares the held state; put it back
         u = step(float(y[0]), float(y[1]), float(y[2]), float(r))
         assert type(u) is tuple and u == tuple(out.u.tolist())
         assert result[:len(x_next)].tobytes() == x_next.tobytes()
         assert result.tobytes() == np.concatenate([x_next, out.record, result[len(x_next) + len(out.record):]]).tobytes()
-        assert ctrl.state.tobytes() == x_next.tobytes()
-        assert ctrl.last_rho == rho_plain
+        assert context.state.tobytes() == x_next.tobytes()
+        assert context.rho == out.rho
         x = x_next
-    assert np.isnan(big[:5]).all() and np.isnan(big[5 + len(ctrl.result):]).all()   # nothing outside
+    assert np.isnan(big[:5]).all() and np.isnan(big[5 + ctrl.result_size:]).all()   # nothing outside
 
 
-def test_stepper_refuses_a_result_buffer_it_cannot_fill(design):
+@pytest.mark.parametrize("mode", ["fixed", "adaptive"])
+def test_the_controller_holds_no_flight_state(design, mode):
+    """Parameters only: two flights interleaved tick by tick on one controller, each in its own
+    context, give the numbers of each flown alone; step() leaves every context as it was."""
+    ys, refs = _signals(80)
+    ctrl = Controller.from_design(design, TRIM, RATE_HZ, rho=None if mode == "adaptive" else 2.0,
+                                  delta=0.05, mode=mode)
+    other_ys = ys[::-1].copy()                               # a second, different flight
+    alone = []
+    for signals in (ys, other_ys):
+        context = ctrl.new_context(ctrl.initial_state(signals[0]))
+        step = ctrl.stepper(context)
+        alone.append([step(*map(float, y), float(r)) for y, r in zip(signals, refs)])
+    a, b = ctrl.new_context(ctrl.initial_state(ys[0])), ctrl.new_context(ctrl.initial_state(other_ys[0]))
+    step_a, step_b = ctrl.stepper(a), ctrl.stepper(b)
+    together = ([], [])
+    for k in range(len(refs)):
+        together[0].append(step_a(*map(float, ys[k]), float(refs[k])))
+        held = a.state.copy(), b.state.copy()
+        ctrl.step(0.0, held[0] + 1.0, ys[k] * 1.5, 0.2)      # a pure step in between changes nothing
+        assert a.state.tobytes() == held[0].tobytes() and b.state.tobytes() == held[1].tobytes()
+        together[1].append(step_b(*map(float, other_ys[k]), float(refs[k])))
+    assert together[0] == alone[0] and together[1] == alone[1]
+    assert alone[0] != alone[1]                              # the two flights really differ
+
+
+def test_a_context_refuses_a_result_buffer_it_cannot_fill(design):
     ctrl = Controller.from_design(design, TRIM, RATE_HZ, rho=2.0, delta=0.05)
     with pytest.raises(ValueError, match="contiguous"):
-        ctrl.stepper(np.empty(len(ctrl.result) + 1))
+        ctrl.new_context(result=np.empty(ctrl.result_size + 1))
     with pytest.raises(ValueError, match="contiguous"):
-        ctrl.stepper(np.empty(2 * len(ctrl.result))[::2])
+        ctrl.new_context(result=np.empty(2 * ctrl.result_size)[::2])

@@ -149,11 +149,17 @@ def test_altitude_integrates_climb(design):
 
 
 def test_unknown_surface_refused(design):
+    """One error type for "no such surface", still a KeyError for callers that caught that."""
+    from cosim.infra.errors import UnknownSurfaceError
+
     plant = LinearPlant(design, TRIM, RATE_HZ)
-    with pytest.raises(KeyError):
-        plant.set_stuck("rudder", True)
-    with pytest.raises(KeyError):
-        LinearPlant(design, TRIM, RATE_HZ, actuators={"aileron": {"rate_limit_deg_s": 5.0}})
+    for call in (lambda: plant.set_stuck("rudder", True), lambda: plant.set_effectiveness("rudder", 0.5),
+                 lambda: plant.surface_limits("rudder"),
+                 lambda: LinearPlant(design, TRIM, RATE_HZ, actuators={"aileron": {"rate_limit_deg_s": 5.0}})):
+        with pytest.raises(UnknownSurfaceError, match="rudder|aileron") as caught:
+            call()
+        assert isinstance(caught.value, KeyError) and isinstance(caught.value, ValueError)
+        assert not str(caught.value).startswith("'")       # the message itself, not KeyError's repr
 
 
 def test_scenario_overrides_replace_defaults(design):

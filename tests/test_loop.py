@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cosim.controllers.ism_uio import Controller
+from cosim.infra.errors import PlantFailure
 from cosim.sim.loop import Monitor, fly
 from cosim.plants.linear_plant import LinearPlant
 
@@ -123,10 +124,6 @@ def test_monitor_stops_and_keeps_the_data(design):
     assert (table["plant.alpha_rad"].iloc[:-1] <= low.alpha_max_rad).all()
 
 
-class PlantFailure(RuntimeError):
-    """Same name as the JSBSim plant's error: the loop matches it by class name."""
-
-
 class _FailingPlant(LinearPlant):
     def step(self):
         if self.time_s >= 2.0:
@@ -189,7 +186,7 @@ def test_aerodynamic_faults_reach_the_lockstep_model(design, spec):
 
 @pytest.mark.parametrize("mode", ["fixed", "adaptive"])
 def test_loop_commands_equal_the_plain_controller_step(design, mode):
-    """The loop's allocation-free path (Controller.stepper, state kept inside the controller) gives
+    """The loop's allocation-free path (Controller.stepper on the flight's context) gives
     the numbers of the plain ``Controller.step`` recursion on the recorded inputs, with noise, two
     plant frames per tick, and a fault overriding a command (which must not disturb the state)."""
     from cosim.sim.faults import FaultHooks
@@ -228,17 +225,21 @@ def test_loop_commands_equal_the_plain_controller_step(design, mode):
 
 
 class _AskedEveryTick(Monitor):
-    """The stock limits through check() on every tick (the loop checks a stock Monitor inline)."""
+    """The stock limits through a compiled check of its own that counts the ticks it is asked."""
 
-    def check(self, outputs, commands):
-        self.calls.append(1)
-        return super().check(outputs, commands)
+    def compile(self):
+        stock = super().compile()
+
+        def check(outputs, commands):
+            self.calls.append(1)
+            return stock(outputs, commands)
+        return check
 
 
 @pytest.mark.parametrize("alpha_max_deg", [None, 0.3])
-def test_inline_monitor_is_check(design, alpha_max_deg):
-    """The loop's inline limits of the stock Monitor stop a flight where Monitor.check does, with
-    its words, and record the same table."""
+def test_the_loop_asks_the_monitors_compiled_check_every_tick(design, alpha_max_deg):
+    """A monitor's own compile() is what the loop asks, once per tick; wrapping the stock check
+    changes nothing in where a flight stops, its words, or the table."""
     kw = {} if alpha_max_deg is None else {"alpha_max_rad": TRIM.alpha_rad + math.radians(alpha_max_deg)}
     asked = _AskedEveryTick(**kw)
     object.__setattr__(asked, "calls", [])
@@ -250,6 +251,32 @@ def test_inline_monitor_is_check(design, alpha_max_deg):
     assert list(a.table.columns) == list(b.table.columns)
     for name in a.table.columns:
         assert a.table[name].to_numpy().tobytes() == b.table[name].to_numpy().tobytes(), name
+
+
+def test_monitor_check_is_its_envelope():
+    """check() (the compiled check) stops exactly outside the limits, each reason in its words,
+    on values at, just inside and just outside every limit, and on non-finite ones."""
+    mon = Monitor()
+    at_trim = [0.0, 92.6, 0.07, 0.07, 0.0, 600.0, 0.0, 0.01, 1.2]
+    idx = {name: i for i, name in enumerate(("q", "vtas", "alpha", "theta", "fpa", "alt", "el", "st", "epr"))}
+    cases = [("alpha", mon.alpha_max_rad, "stall"), ("alpha", mon.alpha_min_rad, "below"),
+             ("alt", mon.altitude_min_m, "floor"), ("vtas", mon.vtas_max_mps, "overspeed"),
+             ("vtas", mon.vtas_min_mps, "airspeed")]
+    for name, limit, word in cases:
+        outward = 1.0 if word in ("stall", "overspeed") else -1.0
+        for value, stops in ((limit, False), (limit - outward * 1e-9, False), (limit + outward * 1e-6, True)):
+            vals = list(at_trim)
+            vals[idx[name]] = value
+            why = mon.check(vals, [0.0, 0.01, 1.2])
+            assert (why is not None) == stops, (name, value, why)
+            if stops:
+                assert word in why
+    for bad in (math.nan, math.inf, -math.inf):
+        assert mon.check(at_trim, [0.0, bad, 1.2]) == "non-finite plant output or command"
+        vals = list(at_trim)
+        vals[idx["q"]] = bad
+        assert mon.check(np.array(vals), np.array([0.0, 0.01, 1.2])) == "non-finite plant output or command"
+    assert mon.check(at_trim, [0.0, 0.01, 1.2]) is None
 
 
 def test_non_finite_output_stops_the_run(design):
@@ -265,19 +292,6 @@ def test_non_finite_output_stops_the_run(design):
     flight = fly(plant, ctrl, _climb(3.0, 60), TRIM, controller_rate_hz=60)
     assert flight.status == "diverged" and flight.reason.startswith("non-finite plant output or command")
     assert flight.stop_time_s == pytest.approx(1.0)
-
-
-def test_a_replaced_monitor_check_is_asked_every_tick(design, monkeypatch):
-    calls = []
-    real = Monitor.check
-
-    def counting(self, outputs, commands):
-        calls.append(1)
-        return real(self, outputs, commands)
-
-    monkeypatch.setattr(Monitor, "check", counting)
-    flight = _fly(design, duration_s=2.0)
-    assert len(calls) == len(flight.table) == 241
 
 
 def test_recorder_staging_row_and_internal_columns():

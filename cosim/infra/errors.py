@@ -49,6 +49,25 @@ class TrimError(InputError):
         return type(self), (self.reason, self.source, self.key)
 
 
+class UnknownSurfaceError(KeyError, ValueError):
+    """A plant was asked about a surface it does not have (both plants raise it).
+
+    A KeyError and a ValueError, so callers that caught either (the linear plant raised KeyError,
+    the JSBSim plant ValueError) still catch it; its text is the message itself (not KeyError's
+    quoted repr).
+    """
+
+    def __str__(self):
+        return str(self.args[0]) if self.args else ""
+
+
+class PlantFailure(RuntimeError):
+    """The plant stopped or produced non-finite states during a run (a run outcome, not a bug).
+
+    Raised by the JSBSim plant; lives here, free of jsbsim, so the loop catches it by type.
+    """
+
+
 def _read_bytes(path, error_type, missing):
     """The bytes of the regular file ``path``; every way the read can fail raises ``error_type``."""
     source = str(path)

@@ -17,7 +17,7 @@ import jsbsim
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.infra.errors import InputError, TrimError
+from cosim.infra.errors import InputError, PlantFailure, TrimError, UnknownSurfaceError
 from cosim.plants import actuators as act
 from cosim.plants.actuators import SurfaceLimits, TrimPoint
 from cosim.plants.interface import INPUT_NAMES, OUTPUT_NAMES, SURFACES
@@ -76,10 +76,6 @@ _TURBULENCE_TYPES = {"milspec": 3, "tustin": 4}
 
 
 _isfinite = math.isfinite
-
-
-class PlantFailure(RuntimeError):
-    """JSBSim stopped or produced non-finite states during a run."""
 
 
 def aircraft_folder(aircraft):
@@ -484,7 +480,7 @@ class JSBSimPlant:
     @staticmethod
     def _check_surface(surface):
         if surface not in SURFACES:
-            raise ValueError(f"unknown surface {surface!r}; expected one of {SURFACES}")
+            raise UnknownSurfaceError(f"unknown surface {surface!r}; expected one of {SURFACES}")
 
     # --- provenance -----------------------------------------------------------------------------
     def airframe_info(self):

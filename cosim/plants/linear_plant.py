@@ -22,8 +22,8 @@ Altitude is integrated from ``h' = V sin(gamma)`` with the absolute airspeed and
 import math
 
 import numpy as np
-import scipy.linalg
-
+from cosim.infra.discretize import zoh
+from cosim.infra.errors import UnknownSurfaceError
 from cosim.plants.interface import INPUT_NAMES, OUTPUT_NAMES, SURFACES  # noqa: F401 (re-exported)
 #: Reference level of the paper's A^delta: "a 10% change in the aerodynamic coefficients".
 DAMAGE_REFERENCE_FRACTION = 0.1
@@ -94,7 +94,7 @@ class LinearPlant:
         actuators = actuators or {}
         unknown = set(actuators) - set(SURFACES)
         if unknown:
-            raise KeyError(f"no actuator on surface(s) {sorted(unknown)}")
+            raise UnknownSurfaceError(f"no actuator on surface(s) {sorted(unknown)}")
         from cosim.plants.actuators import with_overrides
 
         self._limits = {s: with_overrides(surface_limits[s], actuators.get(s)) for s in SURFACES}
@@ -152,11 +152,8 @@ class LinearPlant:
         A = self._A_nom + (self._damage / DAMAGE_REFERENCE_FRACTION) * self._A_delta
         B = self._B_nom.copy()
         B[:, :2] *= self._effectiveness
-        n, m = B.shape
-        aug = np.zeros((n + m, n + m))
-        aug[:n, :n], aug[:n, n:] = A, B
-        ed = scipy.linalg.expm(aug * self._dt)
-        self._Phi, self._Gam = ed[:n, :n], ed[:n, n:]
+        n = B.shape[0]
+        self._Phi, self._Gam = zoh(A, B, self._dt)
         self._PhiGam = np.hstack([self._Phi, self._Gam, (-self._Gam @ self._u0).reshape(n, 1)])
         # Tustin lag coefficients as JSBSim's actuator lag filter; the EPR lag alike.
         lags = [self._limits[s].lag_s for s in SURFACES] + [self._epr_lag_s]
@@ -176,7 +173,7 @@ class LinearPlant:
     def surface_limits(self, surface):
         """SurfaceLimits(min_rad, max_rad, rate_limit_rad_s, lag_s) of ``surface`` (after overrides)."""
         if surface not in SURFACES:
-            raise KeyError(f"unknown surface {surface!r}; surfaces are {SURFACES}")
+            raise UnknownSurfaceError(f"unknown surface {surface!r}; surfaces are {SURFACES}")
         return self._limits[surface]
 
     def set_inputs(self, u):
@@ -344,7 +341,7 @@ class LinearPlant:
 
     def _index(self, surface):
         if surface not in SURFACES:
-            raise KeyError(f"unknown surface {surface!r}; surfaces are {SURFACES}")
+            raise UnknownSurfaceError(f"unknown surface {surface!r}; surfaces are {SURFACES}")
         return SURFACES.index(surface)
 
     def airframe_info(self):

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.infra.errors import PlantFailure
+from cosim.infra.units import RAD_PER_DEG
 from cosim.plants.interface import OUTPUT_NAMES
 from cosim.sim.record import Recorder
-from cosim.infra.units import RAD_PER_DEG
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 _MEAS_IDX = np.array([_OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]])
@@ -51,6 +52,9 @@ OBS_NAMES = ("x_r", "q_rad_s", "vtas_mps", "alpha_rad", "theta_rad")
 class Monitor:
     """Stop conditions of a run. Values are envelope guards for the B747 at the design point, not a
     stall or structural model: leaving them means the flight is lost for the purpose of the harness.
+
+    The loop asks :meth:`compile` once per run for the check it calls every tick; :meth:`check`
+    is that same function. A monitor with other stop conditions overrides :meth:`compile`.
     """
 
     alpha_min_rad: float = -10.0 * RAD_PER_DEG  # end of the table's linear range on the negative side
@@ -61,13 +65,40 @@ class Monitor:
     vtas_max_mps: float = 180.0                  # ~350 kt TAS at low altitude, above the B747's VMO
     vtas_min_mps: float = 40.0                   # far below a flaps-20 stall speed (~65 m/s at 263 t)
 
-    def check(self, outputs, commands):
-        """Reason the run must stop (a string) or None.
+    def compile(self):
+        """This monitor's check as one function with its limits bound (the loop's per-tick call).
 
-        ``outputs`` (OUTPUT_NAMES order) and ``commands``: lists of floats, or arrays (converted).
+        Returns
+        -------
+        callable
+            ``check(outputs, commands) -> str | None``: ``outputs`` (OUTPUT_NAMES order) and
+            ``commands`` are sequences of floats; the reason the run must stop, or None. Inside
+            the envelope it costs a few comparisons and one sum; the reason is worded only when
+            a limit is crossed.
         """
-        vals = outputs if type(outputs) is list else outputs.tolist()
-        cmds = commands if type(commands) is list else commands.tolist()
+        a_lo, a_hi = self.alpha_min_rad, self.alpha_max_rad
+        h_lo, v_lo, v_hi = self.altitude_min_m, self.vtas_min_mps, self.vtas_max_mps
+        isfinite, reason = math.isfinite, self._reason
+
+        def check(outputs, commands):
+            if (a_lo <= outputs[_I_ALPHA] <= a_hi and outputs[_I_ALT] >= h_lo
+                    and v_lo <= outputs[_I_VTAS] <= v_hi and isfinite(sum(outputs) + sum(commands))):
+                return None
+            return reason(outputs, commands)      # a limit crossed, or a NaN among the outputs
+
+        return check
+
+    def check(self, outputs, commands):
+        """Reason the run must stop (a string) or None: the :meth:`compile`\\ d check.
+
+        ``outputs`` (OUTPUT_NAMES order) and ``commands``: sequences of floats, or arrays.
+        """
+        vals = outputs.tolist() if isinstance(outputs, np.ndarray) else list(outputs)
+        cmds = commands.tolist() if isinstance(commands, np.ndarray) else list(commands)
+        return self.compile()(vals, cmds)
+
+    def _reason(self, vals, cmds):
+        """The words for the first limit crossed (in this order), or None inside the envelope."""
         if not math.isfinite(sum(vals) + sum(cmds)):   # inf - inf is nan: caught too
             return "non-finite plant output or command"
         vtas, alpha, altitude = vals[_I_VTAS], vals[_I_ALPHA], vals[_I_ALT]
@@ -82,9 +113,6 @@ class Monitor:
         if vtas < self.vtas_min_mps:
             return f"airspeed {vtas:.1f} m/s below {self.vtas_min_mps:.0f} m/s"
         return None
-
-
-_STOCK_CHECK = Monitor.check          # the loop checks inline only while this is Monitor's check
 
 
 @dataclass
@@ -107,13 +135,13 @@ class _FaultTee:
     Loss of effectiveness and airframe damage change the aerodynamics, which the airframe's surface
     positions do not carry; replaying them on the lock-step model at the same frame keeps its gap to
     the airframe model error and nonlinearity alone. A stuck surface needs no copy: the lock-step
-    model is driven by the airframe's positions. ``frame`` is called for the plant frame a hook
-    acts at (asked only when a hook is called, so the loop need not hand it over every tick).
+    model is driven by the airframe's positions. The loop sets ``frame`` to the plant frame of the
+    tick before it hands the tee to the fault block (the hooks are called from there only).
     """
 
-    def __init__(self, plant, frame):
+    def __init__(self, plant):
         self._plant = plant
-        self._frame = frame
+        self.frame = 0
         self.changes = []                 # (frame, hook name, args), in order
 
     def surface_limits(self, surface):
@@ -124,17 +152,76 @@ class _FaultTee:
 
     def set_effectiveness(self, surface, k):
         self._plant.set_effectiveness(surface, k)
-        self.changes.append((self._frame(), "set_effectiveness", (surface, k)))
+        self.changes.append((self.frame, "set_effectiveness", (surface, k)))
 
     def set_damage(self, fraction):
         self._plant.set_damage(fraction)
-        self.changes.append((self._frame(), "set_damage", (fraction,)))
+        self.changes.append((self.frame, "set_damage", (fraction,)))
 
 
-def _is_plant_failure(exc):
-    # PlantFailure lives in the JSBSim plant module (the only one importing jsbsim); match it by
-    # its class name so this module stays import-free of it.
-    return any(cls.__name__ == "PlantFailure" for cls in type(exc).__mro__)
+class _RowLayout:
+    """The recorder's columns and the one staging row a tick's producers write straight into.
+
+    The controller's result vector ``[x_next, u, sigma, x_hat, v_l]`` is a view of the row starting
+    ``lead`` entries before the row proper (z and the sigma integral of x_next are not kept; its x_r
+    is the next row's ctrl.x_r), and the plant outputs are read into it, so a tick records with one
+    row copy. Columns known without the flight (time, reference, a fixed rho), or equal to recorded
+    ones (ctrl.x_r from next.x_r; noise-free meas.*, fault-free cmd.*), are not recorded: they go
+    straight into the table (:func:`_flight_table`'s ``derived`` and ``alias``).
+    """
+
+    def __init__(self, n_ticks, controller, noisy, faulted):
+        n, l = controller.n, controller.l
+        self.lead = lead = n + l
+        rec = self.rec = Recorder(n_ticks)
+        self.c_next = rec.group("next", ["x_r", "eps"], internal=True)
+        sig_names = ["sigma"] if l == 1 else [f"sigma{i}" for i in range(l)]
+        c_ctrl_u = rec.group("ctrl", list(CMD_NAMES))
+        rec.group("ctrl", sig_names)
+        self.c_xhat = rec.group("obs_d", [f"x{i}" for i in range(n)], internal=True)
+        rec.group("v_l", [f"v{i}" for i in range(l)], internal=True)
+        self.c_plant = rec.group("plant", OUTPUT_NAMES)
+        c_meas = rec.group("meas", MEAS_NAMES) if noisy else None
+        c_cmd = rec.group("cmd", CMD_NAMES) if faulted else None
+        c_rho = rec.group("ctrl", ["rho"]).start if controller.mode == "adaptive" else None
+        c_fault = rec.group("fault", ["active"], boolean=True).start
+        self.data = rec.allocate()
+        self.buf, self.row = rec.staging_row(lead)
+        self.columns = (["time_s", "ref.fpa_rad"] + [f"plant.{s}" for s in OUTPUT_NAMES]
+                        + [f"meas.{s}" for s in MEAS_NAMES] + [f"cmd.{s}" for s in CMD_NAMES]
+                        + [f"ctrl.{s}" for s in list(CMD_NAMES) + sig_names]
+                        + ["ctrl.x_r", "ctrl.rho", "fault.active"])
+        self.alias = {}
+        if not noisy:
+            self.alias.update({f"meas.{s}": f"plant.{s}" for s in MEAS_NAMES})
+        if not faulted:
+            self.alias.update({f"cmd.{s}": f"ctrl.{s}" for s in CMD_NAMES})
+        # Views of the row, made once: where each producer writes.
+        self.out = self._view(self.c_plant)
+        self.meas = self._view(c_meas) if noisy else None
+        self.cmd = self._view(c_cmd) if faulted else None
+        self.u_ctrl = self._view(c_ctrl_u)
+        self.result = self.buf[:controller.result_size]
+        self.i_rho = None if c_rho is None else lead + c_rho
+        self.i_fault = lead + c_fault
+
+    def _view(self, group):
+        return self.buf[self.lead + group.start:self.lead + group.stop]
+
+
+def _sensor(noise):
+    """The measurement function: ``y(out)`` = [q, V_tas, theta] of the outputs ``out``, plus the
+    seeded Gaussian noise (one draw of 3 per call) when ``noise`` is enabled."""
+    if noise is None or not noise.enabled:
+        return None
+    rng = np.random.default_rng(noise.seed)
+    noise_std = np.array([noise.q_rad_s, noise.vtas_mps, noise.theta_rad])
+    normal = rng.standard_normal
+
+    def measure(out):
+        return out[_MEAS_IDX] + noise_std * normal(3)
+
+    return measure
 
 
 def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=None, lockstep=None,
@@ -143,10 +230,11 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
 
     Parameters
     ----------
-    plant : Plant
+    plant : cosim.plants.protocol.Plant
         Trimmed plant (JSBSim or linear), at t = 0.
-    controller : cosim.controllers.ism_uio.Controller
-        Sampled at ``controller_rate_hz``.
+    controller : cosim.controllers.protocol.Controller
+        Sampled at ``controller_rate_hz``; the flight runs in a context of its own
+        (``controller.new_context``), so the controller may fly other flights before or after.
     reference_rad : ndarray (n_ticks,)
         Absolute FPA reference per controller tick (rad); the run has ``n_ticks - 1`` controller
         periods and records ``n_ticks`` rows, at t = 0 .. duration.
@@ -155,13 +243,13 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     faults : cosim.sim.faults.FaultHooks, optional
         Applied between controller and plant each tick; its ``apply(t_s, u_cmd, positions, plant,
         out)`` writes the commands to send into ``out`` (a view of the tick's row).
-    lockstep : LinearPlant, optional
+    lockstep : cosim.plants.protocol.LockstepModel, optional
         Linear model driven with the airframe's positions of every frame, computed after the flight
         (recorded as ``linear.*``).
     noise : cosim.config.scenario.NoiseSpec, optional
         Seeded Gaussian sensor noise on q, V_tas, theta.
     monitor : Monitor
-        Stop conditions.
+        Stop conditions (its :meth:`Monitor.compile`\\ d check is asked every tick).
     progress : callable, optional
         Called with the number of controller ticks done, every few hundred ticks.
 
@@ -173,132 +261,96 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     if rem or ratio < 1:
         raise ValueError(f"controller rate {controller_rate_hz} Hz must divide plant rate {plant.rate_hz} Hz")
     n_ticks = len(reference_rad)
-    n, l = controller.n, controller.l
-    adaptive = controller.mode == "adaptive"
-    noisy = noise is not None and noise.enabled
-    # The recorder holds what changes per tick, laid out so that a tick's producers write straight
-    # into one staging row: the controller's result vector [x_next, u, sigma, x_hat, v_l] is a view
-    # of it starting ``lead`` entries before the row proper (z and the sigma integral of x_next are
-    # not kept; its x_r is the next row's ctrl.x_r), and the plant outputs are read into it. A tick
-    # then records with one row copy. Columns known without the flight (time, reference, a fixed
-    # rho), or equal to recorded ones (ctrl.x_r from next.x_r; noise-free meas.*, fault-free cmd.*),
-    # go straight into the table (_flight_table's ``derived`` and ``alias``).
-    lead = n + l
-    rec = Recorder(n_ticks)
-    c_next = rec.group("next", ["x_r", "eps"], internal=True)
-    sig_names = ["sigma"] if l == 1 else [f"sigma{i}" for i in range(l)]
-    c_ctrl_u = rec.group("ctrl", ["elevator_rad", "stabilizer_rad", "epr"])
-    rec.group("ctrl", sig_names)
-    c_xhat = rec.group("obs_d", [f"x{i}" for i in range(n)], internal=True)
-    rec.group("v_l", [f"v{i}" for i in range(l)], internal=True)
-    c_plant = rec.group("plant", OUTPUT_NAMES)
-    c_meas = rec.group("meas", MEAS_NAMES) if noisy else None
-    c_cmd = rec.group("cmd", CMD_NAMES) if faults is not None else None
-    c_rho = rec.group("ctrl", ["rho"]).start if adaptive else None
-    c_fault = rec.group("fault", ["active"], boolean=True).start
-    data = rec.allocate()
-    buf, row = rec.staging_row(lead)
-    table_columns = (["time_s", "ref.fpa_rad"] + [f"plant.{s}" for s in OUTPUT_NAMES]
-                     + [f"meas.{s}" for s in MEAS_NAMES] + [f"cmd.{s}" for s in CMD_NAMES]
-                     + [f"ctrl.{s}" for s in ["elevator_rad", "stabilizer_rad", "epr"] + sig_names]
-                     + ["ctrl.x_r", "ctrl.rho", "fault.active"])
-    alias = {}
-    if not noisy:
-        alias.update({f"meas.{s}": f"plant.{s}" for s in MEAS_NAMES})
-    if faults is None:
-        alias.update({f"cmd.{s}": f"ctrl.{s}" for s in CMD_NAMES})
-
-    rng = None
-    if noisy:
-        rng = np.random.default_rng(noise.seed)
-        noise_std = np.array([noise.q_rad_s, noise.vtas_mps, noise.theta_rad])
-
+    sensor = _sensor(noise)
+    lay = _RowLayout(n_ticks, controller, noisy=sensor is not None, faulted=faults is not None)
     # The lock-step model is driven open loop by the airframe's positions, so it is computed after
     # the flight from the positions of every frame (at ratio 1 those are the recorded plant.* ones).
-    frame_pos = None
-    if lockstep is not None and ratio > 1:
-        frame_pos = np.empty(((n_ticks - 1) * ratio + 1, 3))
-    k = 0                                         # plant frame counter: t = k / plant.rate_hz
-    tee = None if lockstep is None else _FaultTee(plant, lambda: k)
-    fault_target = plant if tee is None else tee
+    frame_pos = np.empty(((n_ticks - 1) * ratio + 1, 3)) if lockstep is not None and ratio > 1 else None
+    tee = None if lockstep is None else _FaultTee(plant)
 
-    def view(group):
-        return buf[lead + group.start:lead + group.stop]
-
-    out = view(c_plant)                             # the plant's outputs are read into the row
-    surf, pos = out[_SURF], out[_POS]               # views, made once
-    meas = view(c_meas) if noisy else None
-    cmd = view(c_cmd) if faults is not None else None
-    res = buf[:len(controller.result)]              # the controller's result, in the row
-    u_ctrl = view(c_ctrl_u)
-    buf[lead + c_fault] = was_active = False      # fault.active: written when it changes
-    status, reason = "ok", ""
-    plant.outputs(out)
-    first_vals = out.tolist()
-    y = out[_MEAS_IDX]
-    if rng is not None:
-        y = y + noise_std * rng.standard_normal(3)
-    controller.load_state(controller.initial_state(y))
-    x_r0 = float(controller.state[n + l])
-    step_ctrl = controller.stepper(res)             # fills res, returns the commands as floats
-    last_rho = type(controller).last_rho.fget
-    outputs, set_inputs, step, check = plant.outputs, plant.set_inputs, plant.step, monitor.check
-    read_outputs = getattr(plant, "read_outputs", None)      # outputs(out) that returns the floats
-    if read_outputs is None:
-        def read_outputs(out):
-            return outputs(out).tolist()
-    apply = None if faults is None else faults.apply
-    # The stock monitor's limits, checked inline; its check() is called only to word a stop. A
-    # monitor of another type, or a replaced Monitor.check, is asked every tick.
-    fast_monitor = type(monitor) is Monitor and getattr(monitor.check, "__func__", None) is _STOCK_CHECK
-    a_lo, a_hi = monitor.alpha_min_rad, monitor.alpha_max_rad
-    h_lo = monitor.altitude_min_m
-    v_lo, v_hi = monitor.vtas_min_mps, monitor.vtas_max_mps
-    isfinite = math.isfinite
-    i_q, i_vtas, i_theta, i_alpha, i_alt = _I_Q, _I_VTAS, _I_THETA, _I_ALPHA, _I_ALT
-    i_rho = None if c_rho is None else lead + c_rho
-    i_fault = lead + c_fault
-    rate_hz = plant.rate_hz
+    plant.outputs(lay.out)                        # the first measurement sets the initial state
+    y = lay.out[_MEAS_IDX] if sensor is None else sensor(lay.out)
+    context = controller.new_context(controller.initial_state(y), result=lay.result)
+    x_r0 = float(context.state[controller.state_names.index("x_r")])
     ref = np.asarray(reference_rad, dtype=float).tolist()     # Python floats: cheaper per tick
-    last = n_ticks - 1
-    rows = 0                                      # rows recorded
+    status, reason, rows = _tick_loop(plant, controller.stepper(context), context, lay, ref, ratio, y,
+                                      faults=faults, fault_target=plant if tee is None else tee,
+                                      sensor=sensor, check=monitor.compile(), frame_pos=frame_pos,
+                                      progress=progress)
+    if progress is not None:
+        progress(n_ticks)
+    lay.rec.n = rows
+    derived = _derived_columns(lay, rows, ratio, plant.rate_hz, reference_rad, x_r0, controller)
+    extra_names, extra = (), None
+    if lockstep is not None:
+        positions = lay.data[:rows - 1, lay.c_plant][:, _POS] if frame_pos is None else frame_pos[:(rows - 1) * ratio]
+        extra_names = [f"linear.{name}" for name in LINEAR_NAMES]
+        extra = lockstep.replay(positions, tee.changes)[::ratio][:rows, _LIN]
+    table = _flight_table(lay.rec, lay.columns, derived, lay.alias, lay.c_xhat, controller, trim,
+                          extra_names, extra)
+    stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
+    return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
+
+
+def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_target, sensor, check,
+               frame_pos, progress):
+    """Run the ticks (the order of the module docstring), recording one row per tick into ``lay``.
+
+    Every name the tick reads is bound to a local once (this runs ~10^4-10^5 times a flight).
+    ``y`` is tick 0's measurement (drawn once, before: it also set the initial state). A plant
+    failure (:class:`PlantFailure`) ends the flight as "failed"; any other exception is a bug and
+    propagates.
+
+    Returns
+    -------
+    (status, reason, rows) : str, str, int
+    """
+    out, buf, data, row = lay.out, lay.buf, lay.data, lay.row
+    surf, pos = out[_SURF], out[_POS]                    # views, made once
+    meas, cmd, u_ctrl, i_rho, i_fault = lay.meas, lay.cmd, lay.u_ctrl, lay.i_rho, lay.i_fault
+    read_outputs, set_inputs, step, outputs = plant.read_outputs, plant.set_inputs, plant.step, plant.outputs
+    apply = None if faults is None else faults.apply
+    tee = fault_target if isinstance(fault_target, _FaultTee) else None
+    i_q, i_vtas, i_theta = _I_Q, _I_VTAS, _I_THETA
+    rate_hz = plant.rate_hz
+    last = len(ref) - 1
+    buf[i_fault] = was_active = False                   # fault.active: written when it changes
+    vals = out.tolist()                                 # tick 0's outputs, read by fly()
+    k = rows = 0                                        # plant frame counter: t = k / plant.rate_hz
     try:
-        for j in range(n_ticks):
-            vals = read_outputs(out) if j else first_vals
-            if rng is None:
+        for j in range(len(ref)):
+            if j:
+                vals = read_outputs(out)
+            if sensor is None:
                 u = step_ctrl(vals[i_q], vals[i_vtas], vals[i_theta], ref[j])
             else:
-                if j:                             # (tick 0's noisy y is drawn above, once)
-                    y = out[_MEAS_IDX] + noise_std * rng.standard_normal(3)
+                if j:
+                    y = sensor(out)
                 meas[:] = y
                 y0, y1, y2 = y.tolist()
                 u = step_ctrl(y0, y1, y2, ref[j])
-            if adaptive:
-                buf[i_rho] = last_rho(controller)
+            if i_rho is not None:
+                buf[i_rho] = context.rho
             if apply is not None:
+                if tee is not None:
+                    tee.frame = k
                 active = apply(k / rate_hz, u_ctrl, surf, fault_target, cmd)[1]    # fills cmd
                 u = cmd.tolist()
                 if active is not was_active:
                     buf[i_fault] = was_active = active
             data[j] = row
             rows = j + 1
-            if not (fast_monitor and a_lo <= vals[i_alpha] <= a_hi and vals[i_alt] >= h_lo
-                    and v_lo <= vals[i_vtas] <= v_hi and isfinite(sum(vals) + sum(u))):
-                why = check(list(vals), list(u))
-                if why is not None:
-                    status, reason = "diverged", f"{why} at t = {k / rate_hz:.3f} s"
-                    break
+            why = check(vals, u)
+            if why is not None:
+                return "diverged", f"{why} at t = {k / rate_hz:.3f} s", rows
             if j == last:
                 break
             set_inputs(u)
-            if ratio == 1:
-                step()
-                k += 1
-            elif frame_pos is None:
+            if frame_pos is None:
                 for _ in range(ratio):
                     step()
                     k += 1
-            else:
+            else:                                # keep every frame's starting positions
                 for i in range(ratio):
                     if i:
                         outputs(out)
@@ -307,35 +359,23 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
                     k += 1
             if progress is not None and j % 256 == 255:
                 progress(j + 1)
-    except Exception as exc:  # noqa: BLE001 - only a plant failure is a run outcome; others re-raise
-        if not _is_plant_failure(exc):
-            raise
-        status, reason = "failed", f"plant failure at t = {k / plant.rate_hz:.3f} s: {exc}"
-    if progress is not None:
-        progress(n_ticks)
-    rec.n = rows
-    derived = {"time_s": np.arange(rows) * ratio / plant.rate_hz,      # exactly k / rate, k = j * ratio
+    except PlantFailure as exc:
+        return "failed", f"plant failure at t = {k / rate_hz:.3f} s: {exc}", rows
+    return "ok", "", rows
+
+
+def _derived_columns(lay, rows, ratio, rate_hz, reference_rad, x_r0, controller):
+    """The table columns known without recording them: time, reference, ctrl.x_r, a fixed rho."""
+    derived = {"time_s": np.arange(rows) * ratio / rate_hz,      # exactly k / rate, k = j * ratio
                "ref.fpa_rad": np.asarray(reference_rad[:rows], dtype=float)}
     x_r = np.empty(rows)                          # x_r at the start of each tick: the state the
     if rows:                                      # tick before advanced it to
         x_r[0] = x_r0
-        x_r[1:] = data[:rows - 1, c_next.start]
+        x_r[1:] = lay.data[:rows - 1, lay.c_next.start]
     derived["ctrl.x_r"] = x_r
-    if not adaptive:
+    if controller.mode != "adaptive":
         derived["ctrl.rho"] = controller.rho
-    extra_names, extra = [], None
-    if lockstep is not None:
-        n_frames = (rows - 1) * ratio
-        if frame_pos is None:
-            positions = data[:rows - 1, c_plant][:, _POS]
-        else:
-            positions = frame_pos[:n_frames]
-        lin = lockstep.replay(positions, tee.changes)[::ratio]
-        extra_names = [f"linear.{name}" for name in LINEAR_NAMES]
-        extra = lin[:rows, _LIN]
-    table = _flight_table(rec, table_columns, derived, alias, c_xhat, controller, trim, extra_names, extra)
-    stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
-    return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
+    return derived
 
 
 def _flight_table(rec, columns, derived, alias, c_xhat, controller, trim, extra_names=(), extra=None):

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from cosim.infra.units import RAD_PER_DEG
 
@@ -72,12 +71,10 @@ def prefilter_matrices(kind, tau_s, dt_s):
         b = np.array([0.0, 1.0 / tau_s**2])
     else:
         raise ValueError(f"unknown prefilter {kind!r}")
-    n = a.shape[0]
-    block = np.zeros((n + 1, n + 1))
-    block[:n, :n] = a
-    block[:n, n] = b
-    phi = expm(block * dt_s)
-    return phi[:n, :n], phi[:n, n]
+    from cosim.infra.discretize import zoh
+
+    ad, bd = zoh(a, b.reshape(-1, 1), dt_s)
+    return ad, bd[:, 0]
 
 
 class FpaReference:
