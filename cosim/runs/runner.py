@@ -270,7 +270,7 @@ def fly_scenario(scenario, progress=None, design=None, reuse_twin=False):
         else:
             with _jsbsim_plant(scenario) as plant:
                 trim_twin = _trim(plant, scenario)
-                # The controller is immutable (its state is passed in and out): reuse it when the
+                # The controller is immutable (each flight's state is a context of its own): reuse it when the
                 # twin trimmed to the same point, as JSBSim's trim is deterministic.
                 twin_controller = controller if trim_twin == trim else _controller(design, trim_twin, scenario)
                 nominal = fly(plant, twin_controller, reference, trim_twin,
