@@ -378,6 +378,7 @@ class Controller:
         i_q, i_v, i_th, i_ref = nx + 1, nx + 2, nx + 3, nx + 4
         i_u0, i_u1, i_s = nx + 1, nx + 2, nx + 4
         u_view = res[nx + 1:nx + 4]
+        u_sigma = res[nx + 1:nx + 5]                # [elevator, stabilizer, epr, sigma] when l = 1
         sigma = res[i_s:i_s + l]
         dot = self.M.dot
         rho_fixed, delta, u_nl = self.rho, self.delta, self.u_nl
@@ -392,18 +393,23 @@ class Controller:
             w[i_ref] = fpa_ref
             dot(w, res)                          # positional out: numpy's fast path
             rho = rho_fixed if adapt is None else adapt()
-            if rho != 0.0:                       # the sliding term of (64), smoothed
-                if scalar:
-                    # On Python floats (the same IEEE arithmetic as on numpy scalars, cheaper).
-                    s = res.item(i_s)
+            # The sliding term of (64), smoothed: -rho sigma / (||sigma|| + delta) through u_nl.
+            if scalar:
+                # On Python floats (the same IEEE arithmetic as on numpy scalars, cheaper).
+                u0, u1, u2, s = u_sigma.tolist()
+                if rho != 0.0:
                     k = -rho * s / (abs(s) + delta)
-                    res[i_u0] = res.item(i_u0) + e * k
-                    res[i_u1] = res.item(i_u1) + st * k
-                else:
+                    u0 = u0 + e * k
+                    u1 = u1 + st * k
+                    res[i_u0] = u0
+                    res[i_u1] = u1
+            else:
+                if rho != 0.0:
                     s_norm = math.sqrt(float(sigma @ sigma))
                     res[i_u0:i_u0 + 3] += u_nl @ (sigma * (-rho / (s_norm + delta)))
+                u0, u1, u2 = u_view.tolist()
             w_state[:] = res_state
-            return tuple(u_view.tolist())
+            return u0, u1, u2
 
         return step
 
