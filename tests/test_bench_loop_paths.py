@@ -27,16 +27,16 @@ def flown():
     scenario = bench._scenario(bench.QUICK_DURATION_S, {"faults[0].start_s": 2.0})
     assert scenario.timing.plant_rate_hz == scenario.timing.controller_rate_hz   # one frame per tick
     flight = fly_scenario(scenario, progress=False)
-    assert flight["status"]["status"] in ("ok", "diverged")
-    assert flight["status"]["time_s"] > 4.0      # 2 s of runaway at least: its effect is checked below
+    assert flight.outcome.status in ("ok", "diverged")
+    assert flight.outcome.time_s > 4.0      # 2 s of runaway at least: its effect is checked below
     design, _, _ = load_design(scenario)
     return scenario, flight, design
 
 
 def test_recorded_commands_are_the_controller_on_recorded_inputs(flown):
     scenario, flight, design = flown
-    table = flight["table"]
-    ctrl = Controller.from_design(design, flight["trim"], scenario.timing.controller_rate_hz,
+    table = flight.table
+    ctrl = Controller.from_design(design, flight.trim, scenario.timing.controller_rate_hz,
                                   rho=scenario.controller.rho, delta=scenario.controller.delta,
                                   mode=controller_mode(scenario))
     meas = table[["meas.q_rad_s", "meas.vtas_mps", "meas.theta_rad"]].to_numpy()
@@ -59,7 +59,7 @@ def test_recorded_commands_are_the_controller_on_recorded_inputs(flown):
 
 def test_lockstep_prediction_is_the_linear_model_on_recorded_positions(flown):
     scenario, flight, design = flown
-    table, trim = flight["table"], flight["trim"]
+    table, trim = flight.table, flight.trim
     A, B = np.asarray(design["A_p"], float), np.asarray(design["B_p"], float)
     dt = 1.0 / scenario.timing.plant_rate_hz
     aug = np.zeros((7, 7))

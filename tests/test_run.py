@@ -18,7 +18,8 @@ import pytest
 
 from cosim import PROJECT_ROOT
 from cosim.analysis.metrics import compute_metrics
-from cosim.runs.runner import fly_scenario, run_scenario
+from cosim.infra.outcomes import RunStatus
+from cosim.runs.runner import TwinCache, fly_scenario, run_scenario
 from cosim.config.scenario import load_scenario
 from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 
@@ -36,7 +37,7 @@ def _fly(name, overrides):
     scenario = load_scenario(SCEN / f"{name}.toml", overrides=overrides)
     with contextlib.redirect_stdout(io.StringIO()):          # JSBSim's start-up banner
         flown = fly_scenario(scenario, progress=False)
-    metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"])
+    metrics = compute_metrics(flown.table, scenario, flown.outcome.as_dict(), surface_limits=flown.surface_limits)
     return scenario, flown, metrics
 
 
@@ -91,9 +92,9 @@ def test_linear_law_alone_deviates_at_least_twice_as_much(runaway):
 
 def test_elevator_jam_stays_close_to_nominal_and_put():
     scenario, flown, metrics = _fly("elev_jam", SHARED)
-    assert flown["status"]["status"] == "ok", flown["status"]["reason"]
+    assert flown.outcome.status is RunStatus.OK, flown.outcome.reason
     assert metrics["fpa_max_dev_from_nominal_deg"] < 0.5           # issue 4 acceptance
-    table = flown["table"]
+    table = flown.table
     fault = scenario.faults[0]
     t = table["time_s"].to_numpy()
     elev = table["plant.elevator_rad"].to_numpy()
@@ -111,7 +112,7 @@ def test_long_climb_sags_below_the_linear_prediction():
     """Measured, not tuned: the airframe's FPA settles below the command in a long climb while the
     closed-loop linear model flies it; the figures are printed for the README."""
     _, flown, metrics = _fly("long_climb", {**SHARED, "scenario.duration_s": 60.0})
-    table = flown["table"]
+    table = flown.table
     steady = (table["time_s"] > 25.0) & (table["time_s"] <= 60.0)
     sag_air = float(np.mean(table["ref.fpa_rad"][steady] - table["plant.fpa_rad"][steady])) * DEG_PER_RAD
     sag_lin = float(np.mean(table["ref.fpa_rad"][steady] - table["linear_cl.fpa_rad"][steady])) * DEG_PER_RAD
@@ -141,14 +142,19 @@ def test_a_reused_fault_free_twin_is_the_same_flight_flown_again():
     first = load_scenario(base, {"scenario.duration_s": 8.0, "faults[0].rate_deg_s": 1.0, "faults[0].start_s": 2.0})
     other = load_scenario(base, {"scenario.duration_s": 8.0, "faults[0].rate_deg_s": 4.0, "faults[0].start_s": 3.0})
     longer = load_scenario(base, {"scenario.duration_s": 9.0, "faults[0].rate_deg_s": 4.0, "faults[0].start_s": 3.0})
+    twins = TwinCache(max_entries=1)
     with contextlib.redirect_stdout(io.StringIO()):
         fresh = fly_scenario(other, progress=False)
-        assert fly_scenario(first, progress=False, reuse_twin=True)["twin_reused"] is False
-        reused = fly_scenario(other, progress=False, reuse_twin=True)   # another fault, same twin
-        not_reused = fly_scenario(longer, progress=False, reuse_twin=True)
-    assert reused["twin_reused"] is True and not_reused["twin_reused"] is False
-    pd.testing.assert_frame_equal(reused["table"], fresh["table"], check_exact=True)
-    assert reused["trim_twin"] == fresh["trim_twin"]
+        assert fresh.twin_reused is False                          # no cache: the twin is flown
+        assert fly_scenario(first, progress=False, twins=twins).twin_reused is False
+        reused = fly_scenario(other, progress=False, twins=twins)   # another fault, same twin
+        not_reused = fly_scenario(longer, progress=False, twins=twins)
+        assert len(twins) == 1                                     # the oldest twin made room
+        evicted = fly_scenario(first, progress=False, twins=twins)  # its twin was dropped for longer's
+    assert reused.twin_reused is True and not_reused.twin_reused is False and evicted.twin_reused is False
+    pd.testing.assert_frame_equal(reused.table, fresh.table, check_exact=True)
+    assert reused.trim_twin == fresh.trim_twin
+    assert reused.twins["nominal"] == fresh.twins["nominal"]
 
 
 def test_run_folder_contents(runaway):
@@ -278,7 +284,7 @@ def test_same_scenario_same_numbers(tmp_path):
     tables = []
     for _ in range(2):
         with contextlib.redirect_stdout(io.StringIO()):
-            tables.append(fly_scenario(scenario, progress=False)["table"])
+            tables.append(fly_scenario(scenario, progress=False).table)
     pd.testing.assert_frame_equal(tables[0], tables[1], check_exact=True)
     assert (tables[0]["meas.vtas_mps"] != tables[0]["plant.vtas_mps"]).all()   # the noise was on
 
@@ -299,7 +305,7 @@ def test_design_artifact_file_flies_like_build_design(tmp_path):
     for path in (by_gains, by_file):
         with contextlib.redirect_stdout(io.StringIO()):
             flown = fly_scenario(load_scenario(path, overrides=SHARED), progress=False)
-        tables.append(flown["table"])
-    assert flown["design_source"] == str(tmp_path / "design.json")
+        tables.append(flown.table)
+    assert flown.design_source == str(tmp_path / "design.json")
     # JSON keeps every float's repr, so the two designs are bit-identical and so are the flights.
     pd.testing.assert_frame_equal(tables[0], tables[1], check_exact=True)

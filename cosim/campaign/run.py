@@ -11,6 +11,7 @@ from cosim.campaign.executors import make_executor
 from cosim.campaign.store import ResultStore
 from cosim.campaign.worker import designs_for, execute_run, failure_row, make_task
 from cosim.infra.errors import InputError
+from cosim.infra.outcomes import RunStatus
 from cosim.infra.outputs import MARKER_KEY, check_output_dir, check_output_file, is_output, write_json_atomic
 from cosim.infra.provenance import hash_object, stamp
 
@@ -23,7 +24,7 @@ class CampaignResult:
     """What a campaign call did.
 
     ``total`` runs in the campaign, ``skipped`` already done before this call, ``executed`` run by this
-    call, ``failed`` rows with status "failed" in the final table (from this call or earlier);
+    call, ``failed`` rows with status ``RunStatus.FAILED`` in the final table (from this call or earlier);
     ``table`` is the merged results (pandas DataFrame), ``out_dir`` the campaign folder.
     """
 
@@ -97,52 +98,70 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=True,
     manifest = {MARKER_KEY: {"kind": "campaign"}, "campaign": campaign.as_dict(), "provenance": stamp(),
                 "started_utc": _now(), "state": "running", "runs_total": len(order),
                 "runs_skipped": len(order) - len(pending)}
-    executed = failed_now = 0
+    tally = _Tally()
     state = "interrupted"
-    stream = None
     bar = _progress_bar(progress, len(pending), campaign.name)
     try:
         if executor is not None:
-            manifest["executor"] = executor.describe()
-            write_json_atomic(out_dir / "campaign.json", manifest)
-            executor.start(len(pending))   # the workers start while the designs are built here
-            designs = designs_for(campaign, pending)
-            manifest["designs"] = _design_provenance(designs.values())
-            todo = [make_task(campaign, run, out_dir, designs[run.run_id]) for run in pending]
-            last_merge = time.monotonic()
-            stream = executor.map(run_fn, todo)
-            for outcome in stream:
-                row = outcome.value if outcome.ok else failure_row(
-                    outcome.task, outcome.error, outcome.worker, outcome.wall_s, outcome.lost_worker)
-                store.record(row)
-                executed += 1
-                failed_now += row["status"] == "failed"
-                if bar is not None:
-                    bar.set_postfix(done=executed, failed=failed_now, refresh=False)
-                    bar.update(1)
-                if on_outcome is not None:
-                    on_outcome(outcome)
-                if time.monotonic() - last_merge >= MERGE_INTERVAL_S:
-                    store.merge(order)
-                    last_merge = time.monotonic()
+            _execute(campaign, pending, executor, run_fn, out_dir, store, manifest, bar, on_outcome, tally)
         state = "complete"
     finally:
-        if stream is not None:
-            stream.close()   # stops the workers now on an interrupt, not when the traceback is freed
         if bar is not None:
             bar.close()
         if executor is not None:
             executor.close()
         table = store.merge(order)   # also on an interrupt: every finished run is in the file
-        manifest.update(state=state, finished_utc=_now(), runs_executed=executed, runs_with_result=len(table))
+        manifest.update(state=state, finished_utc=_now(), runs_executed=tally.executed, runs_with_result=len(table))
         write_json_atomic(out_dir / "campaign.json", manifest)
-    failed = int((table["status"] == "failed").sum()) if len(table) else 0
+    failed = int((table["status"] == RunStatus.FAILED.value).sum()) if len(table) else 0
     if write_report and len(table) == len(order):
         from cosim.report.campaign_report import write_campaign_report
 
         write_campaign_report(out_dir / "report.html", table, campaign.as_dict() | {"keys": list(campaign.keys)},
                               manifest)
-    return CampaignResult(out_dir, len(order), len(order) - len(pending), executed, failed, table)
+    return CampaignResult(out_dir, len(order), len(order) - len(pending), tally.executed, failed, table)
+
+
+@dataclass
+class _Tally:
+    """Runs executed by this call so far, and how many of them failed (the bar and the manifest)."""
+
+    executed: int = 0
+    failed: int = 0
+
+
+def _execute(campaign, pending, executor, run_fn, out_dir, store, manifest, bar, on_outcome, tally):
+    """Build the designs, send the ``pending`` runs to ``executor`` and store each row as it comes.
+
+    ``campaign.json`` is written first (with the executor); results.parquet is merged at most every
+    ``MERGE_INTERVAL_S``. Counts into ``tally``, which stays right when an interrupt ends this early.
+    """
+    order = [run.run_id for run in campaign.runs]
+    manifest["executor"] = executor.describe()
+    write_json_atomic(out_dir / "campaign.json", manifest)
+    executor.start(len(pending))   # the workers start while the designs are built here
+    designs = designs_for(campaign, pending)
+    manifest["designs"] = _design_provenance(designs.values())
+    todo = [make_task(campaign, run, out_dir, designs[run.run_id]) for run in pending]
+    last_merge = time.monotonic()
+    stream = executor.map(run_fn, todo)
+    try:
+        for outcome in stream:
+            row = outcome.value if outcome.ok else failure_row(
+                outcome.task, outcome.error, outcome.worker, outcome.wall_s, outcome.lost_worker)
+            store.record(row)
+            tally.executed += 1
+            tally.failed += row["status"] == RunStatus.FAILED
+            if bar is not None:
+                bar.set_postfix(done=tally.executed, failed=tally.failed, refresh=False)
+                bar.update(1)
+            if on_outcome is not None:
+                on_outcome(outcome)
+            if time.monotonic() - last_merge >= MERGE_INTERVAL_S:
+                store.merge(order)
+                last_merge = time.monotonic()
+    finally:
+        stream.close()   # stops the workers now on an interrupt, not when the traceback is freed
 
 
 def _design_provenance(designs):

@@ -12,12 +12,32 @@ import shutil
 import time
 from pathlib import Path
 
+from cosim.infra.outcomes import RunStatus
 from cosim.infra.parallel import worker_id
 
 #: Row columns every result has, besides the varied parameters and the metrics.
 BASE_COLUMNS = ("run_id", "status", "reason", "worker_lost")
 #: Columns that say how a run was executed rather than what it computed (differ between executors).
 EXECUTION_COLUMNS = ("wall_s", "cpu_s", "worker")
+
+#: Twins per worker process: enough for a grid whose runs change twin every few rows.
+TWINS_KEPT = 2
+_twins = None
+
+
+def worker_twins():
+    """This worker process's :class:`cosim.runs.runner.TwinCache`, created at its first run.
+
+    A campaign's runs differ mostly in their faults, so runs executed one after the other by one
+    worker share their fault-free twin; the cache lives as long as the worker process (a local pool
+    process, or a Dask worker, whose threads share it).
+    """
+    global _twins
+    if _twins is None:
+        from cosim.runs.runner import TwinCache
+
+        _twins = TwinCache(max_entries=TWINS_KEPT)
+    return _twins
 
 
 def without_execution_columns(table):
@@ -68,7 +88,7 @@ def execute_run(task):
     -------
     dict
         ``run_id``, each varied value under its scenario key, ``status`` and ``reason`` (from the run,
-        or ``"failed"`` and the exception when the run could not be flown), ``worker_lost`` (False
+        or ``RunStatus.FAILED`` and the exception when the run could not be flown; plain text), ``worker_lost`` (False
         here), ``scenario_hash`` (the run's scenario as parsed, defaults included), every metric flattened (:func:`flatten_metrics`), ``wall_s`` (wall-clock seconds of
         this run in this worker) and ``worker`` (``hostname:pid``).
     """
@@ -83,20 +103,20 @@ def execute_run(task):
         row["scenario_hash"] = scenario.hash
         if run_dir.exists():
             shutil.rmtree(run_dir)   # a leftover of an interrupted attempt
-        design = task.get("design")
+        design, twins = task.get("design"), worker_twins()
         if task["keep_time_series"]:   # the campaign has its own bar: none per run
             result = run_scenario(scenario, run_dir, progress=False, write_report=False, design=design,
-                                  reuse_twin=True)
+                                  twins=twins)
             status, reason, metrics = result.status, result.reason, result.metrics
         else:                          # only the row is kept: no run folder to write and delete
-            flown, metrics = measure_scenario(scenario, progress=False, design=design, reuse_twin=True)
-            status, reason = flown["status"]["status"], flown["status"]["reason"]
+            flown, metrics = measure_scenario(scenario, progress=False, design=design, twins=twins)
+            status, reason = flown.outcome.status, flown.outcome.reason
         row["status"] = str(status)
         row["reason"] = "" if reason is None else str(reason)
         metrics = {k: v for k, v in (metrics or {}).items() if k not in ("status", "reason")}
         row.update(flatten_metrics(metrics))   # status and reason are the run's, already in the row
     except Exception as exc:  # a crashed run is a recorded result; the campaign goes on
-        row["status"] = "failed"
+        row["status"] = RunStatus.FAILED.value
         row["reason"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - started
     row["cpu_s"] = time.process_time() - cpu_started
@@ -112,7 +132,7 @@ def base_row(task):
 def failure_row(task, reason, worker="", wall_s=math.nan, worker_lost=False):
     """The row of a run that produced no result of its own (worker lost, task not executable)."""
     row = base_row(task)
-    row.update(status="failed", reason=reason, worker_lost=bool(worker_lost), wall_s=float(wall_s),
+    row.update(status=RunStatus.FAILED.value, reason=reason, worker_lost=bool(worker_lost), wall_s=float(wall_s),
                cpu_s=math.nan, worker=worker)
     return row
 

@@ -123,7 +123,7 @@ def cosim_steps_per_s(quick=False):
         wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
         steps = plant.step_count
     return {"cosim_steps_per_s": steps / wall, "steps": steps, "wall_s": wall, "cpu_s": cpu,
-            "status": flight.status, "stop_time_s": flight.stop_time_s}
+            "status": flight.status.value, "stop_time_s": flight.stop_time_s}
 
 
 def run_wall_s(quick=False):
@@ -135,7 +135,7 @@ def run_wall_s(quick=False):
         t0 = time.perf_counter()
         result = run_scenario(sc, os.path.join(tmp, "run"), progress=False, write_report=False)
         wall = time.perf_counter() - t0
-    return {"run_wall_s": wall, "duration_s": sc.duration_s, "status": result.status, "reason": result.reason}
+    return {"run_wall_s": wall, "duration_s": sc.duration_s, "status": result.status.value, "reason": result.reason}
 
 
 def design_s(quick=False, repeats=5):
@@ -272,7 +272,7 @@ with tempfile.TemporaryDirectory(prefix="cosim_bench_rss_") as tmp:
     result = run_scenario(sc, tmp + "/run", progress=False, write_report=False)
 # Linux reports ru_maxrss in KiB.
 print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-                  "status": result.status, "reason": result.reason}))
+                  "status": result.status.value, "reason": result.reason}))
 """
 
 

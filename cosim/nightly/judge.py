@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cosim.infra.outcomes import RunStatus
 from cosim.nightly.history import flatten_metrics
 from cosim.infra.units import RAD_PER_DEG
 
@@ -198,7 +199,8 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
     ----------
     name : str
     run_status, run_reason : str
-        The run's own status (``ok``, ``diverged``, ``failed``, or ``error`` when the worker crashed).
+        The run's own status, a :class:`cosim.infra.outcomes.RunStatus` or its word (``ok``,
+        ``diverged``, ``failed``, or ``error`` when the worker crashed).
     metrics : dict
         The run's metrics (``metrics.json``); nested blocks are compared by dotted name. When they
         carry the run's own verdict (``passed``, judged ``thresholds``, ``failure_reasons``: every run
@@ -216,22 +218,7 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
     """
     flat = flatten_metrics(metrics)
     verdict = Verdict(name=name, status="pass")
-    own = []
-    if run_status != "ok":
-        own.append(f"run {run_status}: {run_reason}" if run_reason else f"run {run_status}")
-    by_run = _judged_by_run(metrics or {})
-    if by_run is not None:
-        # The run judged itself (its scenario's thresholds, the default limits, the fault-free twin):
-        # the night takes that verdict rather than judging the scenario's thresholds a second time.
-        verdict.thresholds, reasons, passed = by_run
-        own += [r for r in reasons if not (run_status != "ok" and r.startswith(f"run {run_status}"))]
-        if not passed and not own:
-            own.append("the run's verdict is failed")
-    else:
-        verdict.thresholds = check_thresholds(flat, thresholds)
-        own += [f"threshold {c['metric']} = {_fmt(c['value'])} exceeds its limit {c['limit']:g}"
-                for c in verdict.thresholds if not c["passed"]]
-
+    own = _own_reasons(verdict, run_status, run_reason, metrics, flat, thresholds)
     if expect == "fail":
         if own:
             verdict.status = "xfail"
@@ -252,7 +239,33 @@ def judge(name, run_status, run_reason, metrics, thresholds, expect="pass", scen
         verdict.notes.append("scenario changed since the baseline was accepted (hash differs): baseline not "
                              "applicable, judged on its thresholds only; accept a new baseline")
         return verdict
+    return _against_baseline(verdict, flat, baseline, table, golden)
 
+
+def _own_reasons(verdict, run_status, run_reason, metrics, flat, thresholds):
+    """Why the run fails on its own (its status, its verdict or the scenario's thresholds), before
+    any baseline; sets ``verdict.thresholds``."""
+    own = []
+    if run_status != RunStatus.OK:
+        own.append(f"run {run_status}: {run_reason}" if run_reason else f"run {run_status}")
+    by_run = _judged_by_run(metrics or {})
+    if by_run is not None:
+        # The run judged itself (its scenario's thresholds, the default limits, the fault-free twin):
+        # the night takes that verdict rather than judging the scenario's thresholds a second time.
+        verdict.thresholds, reasons, passed = by_run
+        own += [r for r in reasons if not (run_status != RunStatus.OK and r.startswith(f"run {run_status}"))]
+        if not passed and not own:
+            own.append("the run's verdict is failed")
+    else:
+        verdict.thresholds = check_thresholds(flat, thresholds)
+        own += [f"threshold {c['metric']} = {_fmt(c['value'])} exceeds its limit {c['limit']:g}"
+                for c in verdict.thresholds if not c["passed"]]
+    return own
+
+
+def _against_baseline(verdict, flat, baseline, table, golden):
+    """The verdict of a run that passed on its own: its metrics and golden series against the
+    baseline's (regressed, improved or pass)."""
     verdict.metric_changes = compare_metrics(flat, baseline.get("metrics", {}), baseline.get("tolerances"))
     regressions = [f"metric {c['metric']} regressed: {_fmt(c['value'])} vs baseline {_fmt(c['baseline'])} "
                    f"(tolerance {c['tolerance']:.3g})" for c in verdict.metric_changes if c["change"] == "regressed"]

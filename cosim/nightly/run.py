@@ -22,6 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from cosim.infra.errors import InputError
+from cosim.infra.outcomes import RunStatus
 from cosim.nightly import baseline as baseline_store
 from cosim.analysis.coverage import fault_coverage, find_design
 from cosim.nightly.history import History, HistoryError, check_history, utc_now
@@ -30,17 +31,35 @@ from cosim.infra.outputs import MARKER_KEY, check_output_dir, check_output_file,
 from cosim.infra.provenance import git_revision, package_versions
 
 
+#: Fault-free twins kept per night worker process: the shipped cases share one flight configuration.
+TWINS_KEPT = 2
+_twins = None
+
+
+def _worker_twins():
+    """This night worker process's :class:`cosim.runs.runner.TwinCache`, created at its first run.
+
+    The worker is the night's own process: cases that share a fault-free twin (the shared flight
+    configuration) fly it once here.
+    """
+    global _twins
+    if _twins is None:
+        from cosim.runs.runner import TwinCache
+
+        _twins = TwinCache(max_entries=TWINS_KEPT)
+    return _twins
+
+
 def _fly(task):
-    """Worker: load and fly one scenario into its run folder; return the run's outcome as plain data."""
+    """Worker: load and fly one scenario into its run folder; return the run's outcome as plain data
+    (``status`` as its plain word)."""
     from cosim.runs.runner import run_scenario
     from cosim.config.scenario import load_scenario
 
     scenario = load_scenario(task["path"])
-    # The worker is the night's own process: cases that share a fault-free twin (the shared flight
-    # configuration) fly it once here.
-    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=True, reuse_twin=True,
+    result = run_scenario(scenario, task["run_dir"], progress=None, write_report=True, twins=_worker_twins(),
                           force=task.get("force", False))
-    return {"status": result.status, "reason": result.reason, "metrics": result.metrics,
+    return {"status": result.status.value, "reason": result.reason, "metrics": result.metrics,
             "run_dir": str(result.run_dir)}
 
 
@@ -112,7 +131,7 @@ def _entry(path, scenario, outcome, baseline, out_dir):
     if outcome["ok"]:
         run = outcome["value"]
     else:
-        run = {"status": "error", "reason": outcome["error"], "metrics": {}, "run_dir": None}
+        run = {"status": RunStatus.ERROR.value, "reason": outcome["error"], "metrics": {}, "run_dir": None}
     table = manifest = None
     run_dir = run.get("run_dir")
     if run_dir:
@@ -265,6 +284,60 @@ def check_night_outputs(out_dir, history_path, scenarios, sweep=None, force=Fals
     return run_dirs
 
 
+def _sweep_scenario(scenarios, sweep, scenario_dir):
+    """The file of the scenario the validity sweep flies, every sweep point's override checked."""
+    from cosim.config.scenario import load_scenario
+
+    by_name = {sc.name: path for path, sc in scenarios}
+    if sweep["scenario"] not in by_name:
+        raise InputError("--sweep", "", f"no scenario named {sweep['scenario']!r} in {scenario_dir}")
+    sweep_path = by_name[sweep["scenario"]]
+    for amplitude in sweep["amplitudes"]:     # every sweep point's override is checked up front
+        load_scenario(sweep_path, overrides={sweep["key"]: amplitude})
+    return sweep_path
+
+
+def _baseline(baseline_name, baseline_root, require_baseline):
+    """The baseline judged against, or None when it was never accepted (bad input if required)."""
+    folder = baseline_store.baseline_dir(baseline_name, baseline_root)
+    baseline = baseline_store.load_baseline(folder)     # a broken baseline (a golden file missing) is bad input
+    if baseline is None and require_baseline:
+        raise InputError(folder, "", f"baseline {baseline_name!r} has never been accepted")
+    return baseline
+
+
+def _fly_and_judge(scenarios, tasks, baseline, out_dir, store, workers, log, accepted):
+    """Fly the night's tasks on the workers; judge, record and print each as it finishes.
+
+    Returns the summary entries in completion order. On an exception or an interrupt the night is
+    closed as partial, its summary and index written with the entries so far, and the exception
+    raised again.
+    """
+    from cosim.infra.parallel import map_tasks
+
+    entries = []
+    try:
+        for outcome in map_tasks(_fly, tasks, workers=workers):
+            path, scenario = scenarios[outcome.index]
+            entry = _entry(path, scenario, {"ok": outcome.ok, "value": outcome.value, "error": outcome.error},
+                           baseline, out_dir)
+            store.call("add_result", store.night_id, entry["name"], entry["scenario_hash"], entry["status"],
+                       entry["run_status"], entry["reasons"], entry["metrics"],
+                       None if entry["run_dir"] is None else out_dir / entry["run_dir"])
+            entries.append(entry)
+            print(f"[{len(entries)}/{len(tasks)}] {entry['name']}: {entry['status']}"
+                  + (f" ({entry['reasons'][0]})" if entry["reasons"] else ""), file=log, flush=True)
+    except BaseException as exc:
+        store.finish("partial", note=f"interrupted after {len(entries)} of {len(tasks)} "
+                                     f"scenarios: {type(exc).__name__}: {exc}")
+        try:
+            _write_outputs(out_dir, store, entries, {"previous": None}, accepted=accepted)
+        except Exception as write_exc:  # the interruption is the news; a report failure must not mask it
+            print(f"could not write the partial night's summary: {write_exc}", file=log)
+        raise
+    return entries
+
+
 def run_night(scenario_dir, out_dir, history_path, baseline_name="default", baseline_root=None, workers=None,
               require_baseline=False, sweep=None, log=sys.stderr, force=False):
     """Fly and judge one night. Returns the summary dict (``summary["exit_status"]`` is 0 or 1).
@@ -295,20 +368,8 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
         (see :func:`check_night_outputs`).
     """
     scenarios = discover(scenario_dir)
-    sweep_path = None
-    if sweep is not None:
-        by_name = {sc.name: path for path, sc in scenarios}
-        if sweep["scenario"] not in by_name:
-            raise InputError("--sweep", "", f"no scenario named {sweep['scenario']!r} in {scenario_dir}")
-        sweep_path = by_name[sweep["scenario"]]
-        from cosim.config.scenario import load_scenario
-
-        for amplitude in sweep["amplitudes"]:     # every sweep point's override is checked up front
-            load_scenario(sweep_path, overrides={sweep["key"]: amplitude})
-    folder = baseline_store.baseline_dir(baseline_name, baseline_root)
-    baseline = baseline_store.load_baseline(folder)     # a broken baseline (a golden file missing) is bad input
-    if baseline is None and require_baseline:
-        raise InputError(folder, "", f"baseline {baseline_name!r} has never been accepted")
+    sweep_path = None if sweep is None else _sweep_scenario(scenarios, sweep, scenario_dir)
+    baseline = _baseline(baseline_name, baseline_root, require_baseline)
     check_history(history_path)   # a damaged history is bad input: refused before anything is written
     accepted = None if baseline is None else [{"name": baseline_name, "accepted_at": baseline.get("accepted_at"),
                                                "reason": baseline.get("reason")}]
@@ -325,28 +386,7 @@ def run_night(scenario_dir, out_dir, history_path, baseline_name="default", base
             store = _NightHistory(history, night_id, log)
         except HistoryError as exc:   # failed since the check, before anything was flown
             raise InputError(history_path, "", f"the history cannot be written: {exc}") from None
-        entries = []
-        try:
-            from cosim.infra.parallel import map_tasks
-
-            for outcome in map_tasks(_fly, tasks, workers=workers):
-                path, scenario = scenarios[outcome.index]
-                entry = _entry(path, scenario, {"ok": outcome.ok, "value": outcome.value, "error": outcome.error},
-                               baseline, out_dir)
-                store.call("add_result", night_id, entry["name"], entry["scenario_hash"], entry["status"],
-                           entry["run_status"], entry["reasons"], entry["metrics"],
-                           None if entry["run_dir"] is None else out_dir / entry["run_dir"])
-                entries.append(entry)
-                print(f"[{len(entries)}/{len(tasks)}] {entry['name']}: {entry['status']}"
-                      + (f" ({entry['reasons'][0]})" if entry["reasons"] else ""), file=log, flush=True)
-        except BaseException as exc:
-            store.finish("partial", note=f"interrupted after {len(entries)} of {len(tasks)} "
-                                         f"scenarios: {type(exc).__name__}: {exc}")
-            try:
-                _write_outputs(out_dir, store, entries, {"previous": None}, accepted=accepted)
-            except Exception as write_exc:  # the interruption is the news; a report failure must not mask it
-                print(f"could not write the partial night's summary: {write_exc}", file=log)
-            raise
+        entries = _fly_and_judge(scenarios, tasks, baseline, out_dir, store, workers, log, accepted)
         store.finish("complete")
         previous = store.call("previous_complete_night", night_id)
         changes = changes_since(previous, store.call("results", previous["id"], default=[]) if previous else [],

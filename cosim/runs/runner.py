@@ -17,6 +17,7 @@ import copy
 import functools
 import math
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from cosim import PROJECT_ROOT
 from cosim.controllers.ism_uio import Controller
 from cosim.sim.loop import OUTPUT_NAMES, Monitor, fly
 from cosim.infra.errors import ScenarioError
+from cosim.infra.outcomes import Outcome, RunStatus
 from cosim.infra.outputs import MARKER_KEY, atomic_path, check_output_dir, child_folder, output_folder, write_json_atomic
 from cosim.plants.linear_plant import LinearPlant
 from cosim.infra.provenance import hash_object, stamp
@@ -38,10 +40,10 @@ SURFACES = ("elevator", "stabilizer")
 
 @dataclass
 class RunResult:
-    """Outcome of :func:`run_scenario`: ``status`` ("ok" | "diverged" | "failed"), its ``reason``,
-    the ``metrics`` dict (as in metrics.json) and the finished ``run_dir``."""
+    """Outcome of :func:`run_scenario`: the airframe flight's ``status`` (a :class:`RunStatus`), its
+    ``reason``, the ``metrics`` dict (as in metrics.json) and the finished ``run_dir``."""
 
-    status: str
+    status: RunStatus
     reason: str
     metrics: dict
     run_dir: Path
@@ -196,9 +198,6 @@ def _twin_columns(table, flight, prefix):
 #: Scenario fields the fault-free twin does not depend on: what the scenario is called and how it is
 #: judged, and its faults (the twin has none). Every other field, and the design, keys the twin.
 _NOT_TWIN_INPUTS = ("source", "overrides", "name", "verifies", "expect", "expect_reason", "thresholds", "faults")
-#: Fault-free twins flown in this process, newest last: twin key -> (trim, Flight). See fly_scenario.
-_TWINS = {}
-_TWINS_KEPT = 2
 
 
 def twin_key(scenario, design_json):
@@ -207,24 +206,201 @@ def twin_key(scenario, design_json):
     return hash_object({"scenario": inputs, "design": hash_object(design_json)})
 
 
-def fly_scenario(scenario, progress=None, design=None, reuse_twin=False):
+class TwinCache:
+    """Fault-free twin flights kept for reuse, keyed by :func:`twin_key`: ``key -> (trim, Flight)``.
+
+    A process that flies many scenarios differing in their faults (a campaign or nightly worker)
+    creates one and passes it to :func:`fly_scenario` (``twins=``). JSBSim is deterministic, so a
+    twin with the same key is the same flight: reusing it saves about a third of a run. The cache
+    knows what the key hashes (the scenario and the design), not what else a caller may have changed
+    in between, which is why nothing reuses a twin unless its caller hands it a cache.
+
+    Parameters
+    ----------
+    max_entries : int
+        Twins kept; the oldest stored is dropped first. A campaign's runs come in grid order, so its
+        runs sharing a twin mostly follow one another: two entries cover a change of twin.
+    """
+
+    def __init__(self, max_entries=2):
+        if max_entries < 1:
+            raise ValueError(f"max_entries must be at least 1, not {max_entries!r}")
+        self.max_entries = int(max_entries)
+        self._entries = {}
+        self._lock = threading.Lock()    # a Dask worker runs tasks on several threads of one process
+
+    def __len__(self):
+        return len(self._entries)
+
+    def get(self, key):
+        """The ``(trim, Flight)`` stored under ``key``, or None."""
+        with self._lock:
+            return self._entries.get(key)
+
+    def put(self, key, trim, flight):
+        """Store a twin flown from ``trim``; drop the oldest entries beyond ``max_entries``."""
+        with self._lock:
+            self._entries[key] = (trim, flight)
+            while len(self._entries) > self.max_entries:
+                self._entries.pop(next(iter(self._entries)))
+
+
+@dataclass(frozen=True)
+class ScenarioFlight:
+    """What :func:`fly_scenario` flew: the three flights merged, and what they were flown with.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        The merged time series, one row per controller tick: ``time_s`` (s), the airframe's
+        ``plant.*``, ``cmd.*``, ``ctrl.*``, ``meas.*``, ``ref.*`` and lock-step ``linear.*`` columns,
+        and the twins' ``nominal.*`` and ``linear_cl.*`` (angles in rad, rates in rad/s, speeds in
+        m/s, altitude in m; NaN where a twin stopped early).
+    outcome : Outcome
+        How the airframe flight ended (the run's status).
+    twins : dict
+        ``"nominal"`` (fault-free airframe) and ``"linear_cl"`` (closed-loop linear model) -> Outcome.
+    trim, trim_twin : cosim.plants.actuators.TrimPoint
+        The airframe's trim, and the fault-free twin's (equal unless the trim is not reproducible).
+    twin_reused : bool
+        The fault-free twin was taken from the :class:`TwinCache` instead of flown.
+    design : dict
+        The design flown, in its JSON form (``design.json``).
+    design_source : str
+        Where the design came from (an artifact path or ``build_design(<gains>)``).
+    airframe_info, linear_info : dict
+        What the airframe and the linear plant say about themselves (model, files, versions).
+    surface_limits : dict
+        Surface -> its limits as flown (``min_rad``, ``max_rad``, ``rate_limit_rad_s``, ``lag_s``).
+    monitor : cosim.sim.loop.Monitor
+        The envelope monitor the three flights were checked against.
+    controller : dict
+        The law flown: ``mode``, ``rho``, ``delta``, ``rate_hz`` (Hz), ``discretization``.
+    """
+
+    table: object
+    outcome: Outcome
+    twins: dict
+    trim: object
+    trim_twin: object
+    twin_reused: bool
+    design: dict
+    design_source: str
+    airframe_info: dict
+    linear_info: dict
+    surface_limits: dict
+    monitor: Monitor
+    controller: dict
+
+    def twin_outcomes(self):
+        """The twins' outcomes as plain dicts (as in metrics.json and manifest.json)."""
+        return {name: outcome.as_dict() for name, outcome in self.twins.items()}
+
+
+@dataclass(frozen=True)
+class _Shared:
+    """What the three flights of a scenario share: design arrays, reference (rad per tick), sensor
+    noise (or None), actuator overrides (or None) and the controller rate (Hz)."""
+
+    design: dict
+    reference: object
+    noise: object
+    overrides: object
+    ctrl_rate: float
+
+    @classmethod
+    def of(cls, scenario, design):
+        from cosim.sim.references import reference_series
+
+        ctrl_rate = scenario.timing.controller_rate_hz
+        reference = reference_series(scenario.reference, 1.0 / ctrl_rate, scenario.n_control_steps + 1)
+        return cls(design=design, reference=reference, noise=scenario.noise if scenario.noise.enabled else None,
+                   overrides=scenario.actuator_overrides() or None, ctrl_rate=ctrl_rate)
+
+
+@dataclass(frozen=True)
+class _Airframe:
+    """The airframe flight, and what the later flights take from it: its trim and controller, and
+    the closed-loop linear plant with its faults (built and checked before anything flew)."""
+
+    flight: object
+    trim: object
+    controller: Controller
+    linear_plant: LinearPlant
+    linear_faults: object
+    surface_limits: dict
+    airframe_info: dict
+
+
+def _fly_airframe(scenario, shared, monitor, bar):
+    """Trim the airframe, check every fault on it and on the linear plant, fly it with the faults
+    and the lock-step linear prediction alongside."""
+    from cosim.sim.faults import FaultHooks
+
+    design = shared.design
+    with _jsbsim_plant(scenario) as plant:
+        trim = _trim(plant, scenario)
+        faults = FaultHooks(scenario.faults)
+        faults.validate(plant)
+        # The linear twin's faults are refused now too, before anything flies.
+        lin = LinearPlant(design, trim, scenario.timing.plant_rate_hz, actuators=shared.overrides,
+                          epr_lag_s=scenario.engine_lag_s)
+        lin_faults = FaultHooks(scenario.faults)
+        lin_faults.validate(lin)
+        surface_limits = {s: plant.surface_limits(s) for s in SURFACES}
+        airframe_info = plant.airframe_info()
+        lockstep = LinearPlant(design, trim, plant.rate_hz, actuators=shared.overrides,
+                               epr_lag_s=scenario.engine_lag_s)
+        controller = _controller(design, trim, scenario)
+        main = fly(plant, controller, shared.reference, trim, controller_rate_hz=shared.ctrl_rate, faults=faults,
+                   lockstep=lockstep, noise=shared.noise, monitor=monitor, progress=bar.flight("airframe"))
+    return _Airframe(flight=main, trim=trim, controller=controller, linear_plant=lin, linear_faults=lin_faults,
+                     surface_limits=surface_limits, airframe_info=airframe_info)
+
+
+def _fly_twin(scenario, shared, airframe, monitor, bar):
+    """The fault-free twin: the airframe trimmed afresh and flown without faults. Returns
+    ``(trim, Flight)``."""
+    with _jsbsim_plant(scenario) as plant:
+        trim_twin = _trim(plant, scenario)
+        # The controller is immutable (its state is passed in and out): reuse it when the
+        # twin trimmed to the same point, as JSBSim's trim is deterministic.
+        twin_controller = (airframe.controller if trim_twin == airframe.trim
+                           else _controller(shared.design, trim_twin, scenario))
+        nominal = fly(plant, twin_controller, shared.reference, trim_twin,
+                      controller_rate_hz=shared.ctrl_rate, noise=shared.noise, monitor=monitor,
+                      progress=bar.flight("fault-free twin"))
+    return trim_twin, nominal
+
+
+def _fly_linear_twin(shared, airframe, monitor, bar):
+    """The closed-loop linear twin: the linear model with the airframe's actuators and faults.
+    Returns ``(Flight, linear plant info)``."""
+    lin = airframe.linear_plant
+    with lin:
+        linear_cl = fly(lin, airframe.controller, shared.reference, airframe.trim,
+                        controller_rate_hz=shared.ctrl_rate, faults=airframe.linear_faults, noise=shared.noise,
+                        monitor=monitor, progress=bar.flight("linear twin"))
+        return linear_cl, lin.airframe_info()
+
+
+def _outcome(flight):
+    return Outcome(status=flight.status, reason=flight.reason, time_s=flight.stop_time_s)
+
+
+def fly_scenario(scenario, progress=None, design=None, twins=None):
     """Design, trim and fly the three flights; nothing is written.
 
     ``design``: the triple of :func:`load_design` for this scenario when the caller has it already
     (a campaign builds it once for all its runs); by default it is loaded here.
 
-    ``reuse_twin``: take the fault-free twin from an earlier call in this process with the same
-    :func:`twin_key` instead of flying it again (JSBSim is deterministic, so it is the same flight;
-    ``flown["twin_reused"]`` says which happened). For campaign workers, whose runs differ in their
-    faults: it saves about a third of each run. Off by default, because the key knows the scenario
-    and the design, not module state a test may have patched.
+    ``twins``: a :class:`TwinCache` to take the fault-free twin from (when it holds one with the
+    same :func:`twin_key`) and to store it in; ``ScenarioFlight.twin_reused`` says which happened.
+    None (the default) flies the twin every time.
 
     Returns
     -------
-    dict
-        ``table`` (merged DataFrame), ``status`` ({status, reason, time_s}), ``twins`` (their
-        statuses), ``trim``, ``design`` (JSON form), ``design_source``, ``airframe_info``,
-        ``surface_limits``, ``controller`` (mode and gains flown).
+    ScenarioFlight
 
     Raises
     ------
@@ -233,74 +409,39 @@ def fly_scenario(scenario, progress=None, design=None, reuse_twin=False):
     TrimError
         The airframe cannot be trimmed at the scenario's initial condition.
     """
-    from cosim.sim.faults import FaultHooks
-    from cosim.sim.references import reference_series
-
     design, design_json, design_source = load_design(scenario) if design is None else design
-    ctrl_rate = scenario.timing.controller_rate_hz
-    n_ticks = scenario.n_control_steps + 1
-    reference = reference_series(scenario.reference, 1.0 / ctrl_rate, n_ticks)
-    overrides = scenario.actuator_overrides() or None
-    noise = scenario.noise if scenario.noise.enabled else None
+    shared = _Shared.of(scenario, design)
     if progress is None:
         progress = _interactive()
-    bar = _Progress(bool(progress), 3 * scenario.duration_s, ctrl_rate)
+    bar = _Progress(bool(progress), 3 * scenario.duration_s, shared.ctrl_rate)
     monitor = Monitor()
     try:
-        with _jsbsim_plant(scenario) as plant:
-            trim = _trim(plant, scenario)
-            faults = FaultHooks(scenario.faults)
-            faults.validate(plant)
-            # The linear twin's faults are refused now too, before anything flies.
-            lin = LinearPlant(design, trim, scenario.timing.plant_rate_hz, actuators=overrides,
-                              epr_lag_s=scenario.engine_lag_s)
-            lin_faults = FaultHooks(scenario.faults)
-            lin_faults.validate(lin)
-            surface_limits = {s: plant.surface_limits(s) for s in SURFACES}
-            airframe_info = plant.airframe_info()
-            lockstep = LinearPlant(design, trim, plant.rate_hz, actuators=overrides,
-                                   epr_lag_s=scenario.engine_lag_s)
-            controller = _controller(design, trim, scenario)
-            main = fly(plant, controller, reference, trim, controller_rate_hz=ctrl_rate, faults=faults,
-                       lockstep=lockstep, noise=noise, monitor=monitor, progress=bar.flight("airframe"))
-        key = twin_key(scenario, design_json) if reuse_twin else None
-        twin_reused = key in _TWINS
-        if twin_reused:
-            trim_twin, nominal = _TWINS[key]
+        airframe = _fly_airframe(scenario, shared, monitor, bar)
+        key = twin_key(scenario, design_json) if twins is not None else None
+        cached = twins.get(key) if twins is not None else None
+        if cached is not None:
+            trim_twin, nominal = cached
         else:
-            with _jsbsim_plant(scenario) as plant:
-                trim_twin = _trim(plant, scenario)
-                # The controller is immutable (its state is passed in and out): reuse it when the
-                # twin trimmed to the same point, as JSBSim's trim is deterministic.
-                twin_controller = controller if trim_twin == trim else _controller(design, trim_twin, scenario)
-                nominal = fly(plant, twin_controller, reference, trim_twin,
-                              controller_rate_hz=ctrl_rate, noise=noise, monitor=monitor,
-                              progress=bar.flight("fault-free twin"))
-            if key is not None:
-                _TWINS[key] = (trim_twin, nominal)
-                while len(_TWINS) > _TWINS_KEPT:
-                    _TWINS.pop(next(iter(_TWINS)))
-        with lin:
-            linear_cl = fly(lin, controller, reference, trim,
-                            controller_rate_hz=ctrl_rate, faults=lin_faults, noise=noise,
-                            monitor=monitor, progress=bar.flight("linear twin"))
-            linear_info = lin.airframe_info()
+            trim_twin, nominal = _fly_twin(scenario, shared, airframe, monitor, bar)
+            if twins is not None:
+                twins.put(key, trim_twin, nominal)
+        linear_cl, linear_info = _fly_linear_twin(shared, airframe, monitor, bar)
     finally:
         bar.close()
 
-    table = main.table
+    table = airframe.flight.table
     _twin_columns(table, nominal, "nominal")
     _twin_columns(table, linear_cl, "linear_cl")
-    status = {"status": main.status, "reason": main.reason, "time_s": main.stop_time_s}
-    twins = {name: {"status": f.status, "reason": f.reason, "time_s": f.stop_time_s}
-             for name, f in (("nominal", nominal), ("linear_cl", linear_cl))}
-    return {"table": table, "status": status, "twins": twins, "trim": trim, "trim_twin": trim_twin,
-            "twin_reused": twin_reused,
-            "design": design_json, "design_source": design_source, "airframe_info": airframe_info,
-            "surface_limits": surface_limits, "monitor": monitor, "linear_info": linear_info,
-            "controller": {"mode": controller_mode(scenario), "rho": controller.rho,
-                           "delta": controller.delta, "rate_hz": ctrl_rate,
-                           "discretization": "exact zero-order hold on measurements and reference (expm)"}}
+    controller = airframe.controller
+    return ScenarioFlight(
+        table=table, outcome=_outcome(airframe.flight),
+        twins={"nominal": _outcome(nominal), "linear_cl": _outcome(linear_cl)},
+        trim=airframe.trim, trim_twin=trim_twin, twin_reused=cached is not None,
+        design=design_json, design_source=design_source, airframe_info=airframe.airframe_info,
+        linear_info=linear_info, surface_limits=airframe.surface_limits, monitor=monitor,
+        controller={"mode": controller_mode(scenario), "rho": controller.rho, "delta": controller.delta,
+                    "rate_hz": shared.ctrl_rate,
+                    "discretization": "exact zero-order hold on measurements and reference (expm)"})
 
 
 def _limits_dict(lim):
@@ -322,7 +463,8 @@ def _stamp():
 
 
 def build_manifest(scenario, flown):
-    """The run's provenance: scenario as parsed and its hash, versions, revision, seeds, design."""
+    """The run's provenance (``flown``: a :class:`ScenarioFlight`): scenario as parsed and its hash,
+    versions, revision, seeds, design."""
     from dataclasses import asdict
 
     return {
@@ -331,43 +473,44 @@ def build_manifest(scenario, flown):
         **copy.deepcopy(_stamp()),
         "seeds": {"noise": scenario.noise.seed if scenario.noise.enabled else None,
                   "turbulence": None if scenario.turbulence is None else scenario.turbulence.seed},
-        "design": {"source": flown["design_source"], "file": "design.json",
-                   "hash": hash_object(flown["design"]), "gains": flown["design"].get("gains"),
-                   "provenance": flown["design"].get("provenance")},
-        "controller": flown["controller"],
-        "trim": _trim_dict(flown["trim"]),
-        "trim_twin": _trim_dict(flown["trim_twin"]),
-        "airframe_info": flown["airframe_info"],
-        "linear_info": flown["linear_info"],
-        "surface_limits": {s: _limits_dict(v) for s, v in flown["surface_limits"].items()},
-        "monitor": asdict(flown["monitor"]),
-        "flights": {"airframe": flown["status"], **flown["twins"]},
-        # True when the fault-free twin was an earlier identical flight of the same process
-        "nominal_twin_reused": bool(flown.get("twin_reused", False)),
+        "design": {"source": flown.design_source, "file": "design.json",
+                   "hash": hash_object(flown.design), "gains": flown.design.get("gains"),
+                   "provenance": flown.design.get("provenance")},
+        "controller": flown.controller,
+        "trim": _trim_dict(flown.trim),
+        "trim_twin": _trim_dict(flown.trim_twin),
+        "airframe_info": flown.airframe_info,
+        "linear_info": flown.linear_info,
+        "surface_limits": {s: _limits_dict(v) for s, v in flown.surface_limits.items()},
+        "monitor": asdict(flown.monitor),
+        "flights": {"airframe": flown.outcome.as_dict(), **flown.twin_outcomes()},
+        # True when the fault-free twin was an earlier identical flight taken from a TwinCache
+        "nominal_twin_reused": bool(flown.twin_reused),
         "timing": {"plant_rate_hz": scenario.timing.plant_rate_hz,
                    "controller_rate_hz": scenario.timing.controller_rate_hz,
                    "record_rate_hz": scenario.timing.controller_rate_hz},
     }
 
 
-def measure_scenario(scenario, progress=None, design=None, reuse_twin=False):
-    """Fly ``scenario`` (:func:`fly_scenario`) and compute its metrics; nothing is written.
+def measure_scenario(scenario, progress=None, design=None, twins=None):
+    """Fly ``scenario`` (:func:`fly_scenario`, ``twins`` its :class:`TwinCache` or None) and compute
+    its metrics; nothing is written.
 
     Returns
     -------
-    (flown, metrics) : dict, dict
+    (flown, metrics) : ScenarioFlight, dict
         What :func:`fly_scenario` returns, and the metrics as in ``metrics.json``.
     """
     from cosim.analysis.metrics import compute_metrics
 
-    flown = fly_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
-    metrics = compute_metrics(flown["table"], scenario, flown["status"], surface_limits=flown["surface_limits"],
-                              twins=flown["twins"])
-    metrics["twins"] = flown["twins"]
+    flown = fly_scenario(scenario, progress=progress, design=design, twins=twins)
+    metrics = compute_metrics(flown.table, scenario, flown.outcome.as_dict(), surface_limits=flown.surface_limits,
+                              twins=flown.twin_outcomes())
+    metrics["twins"] = flown.twin_outcomes()
     return flown, metrics
 
 
-def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None, reuse_twin=False,
+def run_scenario(scenario, out_dir=None, progress=None, write_report=True, design=None, twins=None,
                  force=False):
     """Fly ``scenario`` and write its run folder.
 
@@ -385,8 +528,9 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
         Also write ``report.html``.
     design : tuple, optional
         The triple of :func:`load_design`, when the caller has built it already.
-    reuse_twin : bool
-        See :func:`fly_scenario`; the manifest records whether the twin was reused.
+    twins : TwinCache, optional
+        Fault-free twins to reuse (see :func:`fly_scenario`); the manifest records whether the twin
+        was reused. None: the twin is flown.
     force : bool
         Write into a folder that is not a run folder of the harness, file by file, keeping every
         other file in it.
@@ -394,30 +538,29 @@ def run_scenario(scenario, out_dir=None, progress=None, write_report=True, desig
     Returns
     -------
     RunResult
-        A diverged run still returns (status "diverged") with its folder written; a bad input,
+        A diverged run still returns (status ``RunStatus.DIVERGED``) with its folder written; a bad input,
         a trim failure or an interruption raises and leaves no folder.
     """
     run_dir = Path(out_dir) if out_dir is not None else default_run_dir(scenario)
     mode = check_output_dir(run_dir, "run", force=force)
-    flown, metrics = measure_scenario(scenario, progress=progress, design=design, reuse_twin=reuse_twin)
-    table = flown["table"]
+    flown, metrics = measure_scenario(scenario, progress=progress, design=design, twins=twins)
+    table = flown.table
     manifest = build_manifest(scenario, flown)
     with output_folder(run_dir, "run", mode) as folder:
         # Each file atomically: with --force the folder is the user's, not a temporary one.
         with atomic_path(folder / "timeseries.parquet") as tmp:
             table.to_parquet(tmp, index=False)
         write_json_atomic(folder / "metrics.json", metrics)
-        write_json_atomic(folder / "design.json", flown["design"])
+        write_json_atomic(folder / "design.json", flown.design)
         files = ["timeseries.parquet", "metrics.json", "design.json", "manifest.json"]
         if write_report:
             from cosim.report.run_report import write_run_report
 
-            write_run_report(folder / "report.html", table, metrics, manifest, design=flown["design"])
+            write_run_report(folder / "report.html", table, metrics, manifest, design=flown.design)
             files.append("report.html")
         # Last, so a run folder with a manifest is complete; the list is what a later run may replace.
         write_json_atomic(folder / "manifest.json", {**manifest, MARKER_KEY: {"kind": "run", "files": sorted(files)}})
-    return RunResult(status=flown["status"]["status"], reason=flown["status"]["reason"], metrics=metrics,
-                     run_dir=run_dir)
+    return RunResult(status=flown.outcome.status, reason=flown.outcome.reason, metrics=metrics, run_dir=run_dir)
 
 
 def summary_lines(result):

@@ -33,6 +33,7 @@ import numpy as np
 from cosim.plants.interface import OUTPUT_NAMES
 from cosim.sim.record import Recorder
 from cosim.infra.units import RAD_PER_DEG
+from cosim.infra.outcomes import RunStatus
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 _MEAS_IDX = np.array([_OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]])
@@ -91,11 +92,11 @@ _STOCK_CHECK = Monitor.check          # the loop checks inline only while this i
 class Flight:
     """What one flight produced.
 
-    ``status`` is "ok", "diverged" (the monitor stopped it) or "failed" (the plant raised);
+    ``status`` is ``RunStatus.OK``, ``DIVERGED`` (the monitor stopped it) or ``FAILED`` (the plant raised);
     ``stop_time_s`` is the time of the last recorded row; ``table`` the recorded rows.
     """
 
-    status: str
+    status: RunStatus
     reason: str
     stop_time_s: float
     table: object
@@ -232,7 +233,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     res = buf[:len(controller.result)]              # the controller's result, in the row
     u_ctrl = view(c_ctrl_u)
     buf[lead + c_fault] = was_active = False      # fault.active: written when it changes
-    status, reason = "ok", ""
+    status, reason = RunStatus.OK, ""
     plant.outputs(out)
     first_vals = out.tolist()
     y = out[_MEAS_IDX]
@@ -286,7 +287,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
                     and v_lo <= vals[i_vtas] <= v_hi and isfinite(sum(vals) + sum(u))):
                 why = check(list(vals), list(u))
                 if why is not None:
-                    status, reason = "diverged", f"{why} at t = {k / rate_hz:.3f} s"
+                    status, reason = RunStatus.DIVERGED, f"{why} at t = {k / rate_hz:.3f} s"
                     break
             if j == last:
                 break
@@ -310,7 +311,7 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     except Exception as exc:  # noqa: BLE001 - only a plant failure is a run outcome; others re-raise
         if not _is_plant_failure(exc):
             raise
-        status, reason = "failed", f"plant failure at t = {k / plant.rate_hz:.3f} s: {exc}"
+        status, reason = RunStatus.FAILED, f"plant failure at t = {k / plant.rate_hz:.3f} s: {exc}"
     if progress is not None:
         progress(n_ticks)
     rec.n = rows
