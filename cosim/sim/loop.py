@@ -35,6 +35,7 @@ from cosim.infra.errors import PlantFailure
 from cosim.infra.units import RAD_PER_DEG
 from cosim.plants.interface import OUTPUT_NAMES
 from cosim.sim.record import Recorder
+from cosim.infra.outcomes import RunStatus
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
 _MEAS_IDX = np.array([_OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]])
@@ -116,11 +117,11 @@ class Monitor:
 class Flight:
     """What one flight produced.
 
-    ``status`` is "ok", "diverged" (the monitor stopped it) or "failed" (the plant raised);
+    ``status`` is ``RunStatus.OK``, ``DIVERGED`` (the monitor stopped it) or ``FAILED`` (the plant raised);
     ``stop_time_s`` is the time of the last recorded row; ``table`` the recorded rows.
     """
 
-    status: str
+    status: RunStatus
     reason: str
     stop_time_s: float
     table: object
@@ -339,7 +340,7 @@ def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_t
             rows = j + 1
             why = check(vals, u)
             if why is not None:
-                return "diverged", f"{why} at t = {k / rate_hz:.3f} s", rows
+                return RunStatus.DIVERGED, f"{why} at t = {k / rate_hz:.3f} s", rows
             if j == last:
                 break
             set_inputs(u)
@@ -357,8 +358,8 @@ def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_t
             if progress is not None and j % 256 == 255:
                 progress(j + 1)
     except PlantFailure as exc:
-        return "failed", f"plant failure at t = {k / rate_hz:.3f} s: {exc}", rows
-    return "ok", "", rows
+        return RunStatus.FAILED, f"plant failure at t = {k / rate_hz:.3f} s: {exc}", rows
+    return RunStatus.OK, "", rows
 
 
 def _derived_columns(lay, rows, ratio, rate_hz, reference_rad, x_r0, controller):
