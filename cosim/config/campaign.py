@@ -1,4 +1,4 @@
-"""Campaign files: parse, validate up front, and expand into runs (a grid or a seeded sample).
+"""Campaign files: parse (validated by cosim.config.campaign_models), validate up front, and expand into runs (a grid or a seeded sample).
 
 A campaign file (TOML) names a base scenario and the scenario keys to vary::
 
@@ -30,19 +30,19 @@ With a sampler, a parameter is either a list (each sample picks one of the value
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from pydantic import ValidationError
+
 from cosim import __version__
+from cosim.config.campaign_models import REQUIRED, SAMPLERS, UNION_TAGS, UNKNOWN_KEY, CampaignFile, RangeTable  # noqa: F401
+from cosim.config.schema import first_error
 from cosim.infra.errors import ScenarioError, read_toml
 from cosim.infra.provenance import hash_object
 
-SAMPLERS = ("grid", "random", "lhs", "sobol")
-_TOP_KEYS = {"name", "description", "scenario", "keep_time_series", "overrides", "parameters",
-             "sampler", "report"}
 _RUN_ID_CHARS = 16
 
 
@@ -173,53 +173,29 @@ def load_campaign(path, overrides=None, validate=True):
     """
     source = Path(path)
     data = read_toml(source, ScenarioError, missing="campaign file not found")
-
-    def fail(key, reason):
-        raise ScenarioError(source, key, reason)
-
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        fail(unknown[0], f"unknown key (expected one of {', '.join(sorted(_TOP_KEYS))})")
-    if not isinstance(data.get("scenario"), str) or not data["scenario"]:
-        fail("scenario", "required: the base scenario file, relative to the campaign file")
-    scenario_path = (source.parent / data["scenario"]).resolve()
-    if not scenario_path.is_file():
-        fail("scenario", f"base scenario {scenario_path} does not exist")
-    name = data.get("name", source.stem)
-    if not isinstance(name, str):
-        fail("name", "must be a string")
-    description = data.get("description", "")
-    keep = data.get("keep_time_series", False)
-    if not isinstance(keep, bool):
-        fail("keep_time_series", "must be true or false")
-
-    fixed = data.get("overrides", {})
-    if not isinstance(fixed, dict):
-        fail("overrides", "must be a table of scenario keys")
-    fixed = {**_flatten_overrides(fixed), **dict(overrides or {})}
-
-    sampler_table = data.get("sampler", {})
-    if not isinstance(sampler_table, dict):
-        fail("sampler", "must be a table with kind, n, seed")
-    sampler, n, seed = _parse_sampler(sampler_table, fail)
-
-    params_table = data.get("parameters")
-    if not isinstance(params_table, dict) or not params_table:
-        fail("parameters", "required: at least one scenario key to vary")
-    parameters = tuple(_parse_parameter(key, spec, sampler, fail) for key, spec in params_table.items())
+    try:
+        f = CampaignFile.model_validate(data, context={"folder": source.parent})
+    except ValidationError as exc:
+        raise ScenarioError(source, *first_error(exc, UNION_TAGS, UNKNOWN_KEY, required=REQUIRED)) from None
+    scenario_path = (source.parent / f.scenario).resolve()
+    fixed = {**_flatten_overrides(f.overrides), **dict(overrides or {})}
+    sampler, n, seed = f.sampler.kind, f.sampler.n, f.sampler.seed
+    parameters = tuple(_parameter(source, key, spec) for key, spec in f.parameters.items())
     for p in parameters:
         if p.key in fixed:
-            fail(f'parameters."{p.key}"', "is also fixed in [overrides]; vary it or fix it, not both")
-
-    report = _parse_report(data.get("report", {}), parameters, fail)
-
+            raise ScenarioError(source, f'parameters."{p.key}"',
+                                "is also fixed in [overrides]; vary it or fix it, not both")
+    keys = [p.key for p in parameters]
+    report = {"x": f.report.x or keys[0], "y": f.report.y or (keys[1] if len(keys) > 1 else None),
+              "metric": f.report.metric}
     runs = _expand(parameters, sampler, n, seed)
     if validate:
         _validate_points(source, scenario_path, fixed, parameters, runs)
     campaign_hash = _base_hash(source, scenario_path, fixed)
-    return Campaign(source=source, name=name, description=str(description), scenario_path=scenario_path,
-                    overrides=fixed, parameters=parameters, sampler=sampler, n=n, seed=seed,
-                    keep_time_series=keep, report=report, campaign_hash=campaign_hash, runs=runs)
+    return Campaign(source=source, name=source.stem if f.name is None else f.name, description=f.description,
+                    scenario_path=scenario_path, overrides=fixed, parameters=parameters, sampler=sampler, n=n,
+                    seed=seed, keep_time_series=f.keep_time_series, report=report,
+                    campaign_hash=campaign_hash, runs=runs)
 
 
 def _flatten_overrides(table, prefix=""):
@@ -234,89 +210,21 @@ def _flatten_overrides(table, prefix=""):
     return flat
 
 
-def _parse_sampler(table, fail):
-    unknown = sorted(set(table) - {"kind", "n", "seed"})
-    if unknown:
-        fail(f"sampler.{unknown[0]}", "unknown key (expected kind, n, seed)")
-    kind = table.get("kind", "grid")
-    if kind not in SAMPLERS:
-        fail("sampler.kind", f"{kind!r} is not one of {', '.join(SAMPLERS)}")
-    if kind == "grid":
-        if "n" in table or "seed" in table:
-            fail("sampler", "a grid takes every combination of the values; n and seed are for samplers")
-        return kind, None, None
-    n, seed = table.get("n"), table.get("seed")
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        fail("sampler.n", "required: the number of runs, an integer >= 1")
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        fail("sampler.seed", "required: an integer >= 0, so the sample can be drawn again")
-    if kind == "sobol" and n & (n - 1):
-        fail("sampler.n", f"{n} is not a power of 2; a Sobol sample keeps its balance only at 2^m points")
-    return kind, n, seed
-
-
-def _parse_parameter(key, spec, sampler, fail):
-    where = f'parameters."{key}"'
-    if isinstance(spec, list):
-        if not spec:
-            fail(where, "empty list of values")
-        if len({repr(_plain(v)) for v in spec}) != len(spec):
-            fail(where, "repeated values")
-        for v in spec:
-            if not isinstance(v, (int, float, str, bool)):
-                fail(where, f"{v!r}: values must be numbers, strings or booleans")
+def _parameter(source, key, spec):
+    """A validated parameter table as a :class:`Parameter`; a grid range becomes its points."""
+    if not isinstance(spec, RangeTable):
         return Parameter(key, values=tuple(spec))
-    if not isinstance(spec, dict):
-        fail(where, "must be a list of values or a table {min, max[, num]}")
-    allowed = {"min", "max", "num", "integer"}
-    unknown = sorted(set(spec) - allowed)
-    if unknown:
-        fail(f"{where}.{unknown[0]}", "unknown key (expected min, max, num, integer)")
-    low, high = spec.get("min"), spec.get("max")
-    for name, value in (("min", low), ("max", high)):
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-            fail(f"{where}.{name}", "required: a finite number")
-    if low > high:
-        fail(where, f"min {low} > max {high}")
-    integer = spec.get("integer", False)
-    if not isinstance(integer, bool):
-        fail(f"{where}.integer", "must be true or false")
-    if integer and (low != int(low) or high != int(high)):
-        fail(where, "integer = true needs whole-number min and max")
-    if sampler == "grid":
-        num = spec.get("num")
-        if not isinstance(num, int) or isinstance(num, bool) or num < 1:
-            fail(f"{where}.num", "required for a grid range: the number of points, an integer >= 1")
-        if num > 1 and low == high:
-            fail(where, "min == max with num > 1 would repeat one value")
-        points = np.linspace(low, high, num)
-        # 12 significant digits: 0.3 rather than linspace's 0.30000000000000004 in names and hashes.
-        values = (tuple(dict.fromkeys(int(round(v)) for v in points)) if integer
-                  else tuple(float(f"{v:.12g}") for v in points))
-        if len(values) != num:
-            fail(where, f"num = {num} integer points do not fit between {low} and {high}")
-        return Parameter(key, values=values, integer=integer)
-    if "num" in spec:
-        fail(f"{where}.num", f"num is for a grid; the {sampler} sampler draws n points in [min, max]")
-    return Parameter(key, low=float(low), high=float(high), integer=integer)
-
-
-def _parse_report(table, parameters, fail):
-    if not isinstance(table, dict):
-        fail("report", "must be a table with x, y, metric")
-    unknown = sorted(set(table) - {"x", "y", "metric"})
-    if unknown:
-        fail(f"report.{unknown[0]}", "unknown key (expected x, y, metric)")
-    keys = [p.key for p in parameters]
-    x = table.get("x", keys[0])
-    y = table.get("y", keys[1] if len(keys) > 1 else None)
-    for name, value in (("x", x), ("y", y)):
-        if value is not None and value not in keys:
-            fail(f"report.{name}", f"{value!r} is not one of the parameters")
-    metric = table.get("metric", "fpa_max_dev_from_nominal_deg")
-    if not isinstance(metric, str):
-        fail("report.metric", "must be a metric name")
-    return {"x": x, "y": y, "metric": metric}
+    low, high, integer = spec.min, spec.max, spec.integer
+    if spec.num is None:
+        return Parameter(key, low=float(low), high=float(high), integer=integer)
+    points = np.linspace(low, high, spec.num)
+    # 12 significant digits: 0.3 rather than linspace's 0.30000000000000004 in names and hashes.
+    values = (tuple(dict.fromkeys(int(round(v)) for v in points)) if integer
+              else tuple(float(f"{v:.12g}") for v in points))
+    if len(values) != spec.num:
+        raise ScenarioError(source, f'parameters."{key}"',
+                            f"num = {spec.num} integer points do not fit between {low} and {high}")
+    return Parameter(key, values=values, integer=integer)
 
 
 def _validate_points(source, scenario_path, fixed, parameters, runs):

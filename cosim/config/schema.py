@@ -29,7 +29,8 @@ def type_name(value):
 def dotted(loc, tags=frozenset()):
     """``("faults", 0, "runaway", "rate_deg_s")`` -> ``faults[0].rate_deg_s``.
 
-    A union's tag after a list index (pydantic names the member it tried) and the ``[key]`` marker
+    A union's tag after a list index, or any tag written ``<like this>`` (pydantic names the member
+    it tried), and the ``[key]`` marker
     of a dict key are dropped; a key holding ``.`` or ``[`` is quoted (``parameters."a.b"``).
     """
     out = ""
@@ -37,7 +38,7 @@ def dotted(loc, tags=frozenset()):
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part == "[key]" or (part in tags and isinstance(previous, int)):
+        elif part == "[key]" or (part in tags and (isinstance(previous, int) or part.startswith("<"))):
             pass
         else:
             name = f'"{part}"' if _PATH_CHARS.search(part) else part
@@ -46,7 +47,7 @@ def dotted(loc, tags=frozenset()):
     return out
 
 
-def first_error(exc, tags=frozenset(), unknown=None, fault_params=()):
+def first_error(exc, tags=frozenset(), unknown=None, fault_params=(), required=None):
     """The first error of a pydantic ``ValidationError`` as ``(dotted key, reason)``.
 
     Parameters
@@ -58,6 +59,8 @@ def first_error(exc, tags=frozenset(), unknown=None, fault_params=()):
         Dotted table -> what to say of a key it does not know (default "unknown key").
     fault_params : tuple of str
         Keys of some union member: an unknown one of them is "not a parameter of a '<tag>' ...".
+    required : dict, optional
+        Dotted key -> what to say when it is missing or empty (default "required key is missing").
     """
     err = exc.errors(include_url=False)[0]
     loc = tuple(err["loc"]) + tuple((err.get("ctx") or {}).get("at", ()))
@@ -65,6 +68,8 @@ def first_error(exc, tags=frozenset(), unknown=None, fault_params=()):
     if kind in ("union_tag_invalid", "union_tag_not_found"):
         loc += (ctx["discriminator"].strip("'"),)
     key = dotted(loc, tags)
+    if kind in ("missing", "too_short") and key in (required or {}):
+        return key, required[key]
     parent = dotted(loc[:-2] if loc[-1:] == ("[key]",) else loc[:-1], tags)
     return key, _reason(kind, ctx, value, loc, tags, (unknown or {}).get(parent), fault_params) or err["msg"]
 
@@ -87,6 +92,9 @@ def _reason(kind, ctx, value, loc, tags, unknown, fault_params):
             return f"must be a string, not {type_name(value)}"
         return f"must be one of {ctx['expected'].replace(' or ', ', ')}, not {value!r}"
     if kind == "union_tag_invalid":
+        tag = value.get(loc[-1]) if isinstance(value, dict) else None
+        if not isinstance(tag, str):
+            return f"must be a string, not {type_name(tag)}"
         return f"must be one of {ctx['expected_tags']}, not {ctx['tag']!r}"
     if kind == "union_tag_not_found":
         return "required key is missing"
