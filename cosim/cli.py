@@ -21,6 +21,7 @@ COMMANDS = {
     "baseline": "manage the accepted nightly baseline",
     "campaign": "run a sweep or Monte Carlo campaign on local cores or a Dask cluster",
     "bench": "measure the harness's speed against bare JSBSim",
+    "schema": "print the JSON Schema of the scenario or campaign file (for editors)",
 }
 
 

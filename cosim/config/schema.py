@@ -104,7 +104,8 @@ def _reason(kind, ctx, value, loc, tags, unknown, fault_params):
         return "must be finite"
     if kind in _COMPARE:
         name, sign = _COMPARE[kind]
-        return f"must be {sign} {ctx[name]:g}"
+        shown = f", not {value:g}" if isinstance(value, (int, float)) else ""
+        return f"must be {sign} {ctx[name]:g}{shown}"
     return None
 
 

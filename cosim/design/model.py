@@ -103,6 +103,20 @@ def _spd(arr, source, key, semi=False):
         raise DesignModelError(source, key, f"must be positive {'semi-' if semi else ''}definite (smallest eigenvalue {low:.3g})")
 
 
+def _validate_file(data, source):
+    """Every table and key present, typed, matrices rectangular and finite (the typed schema of
+    :mod:`cosim.config.design_models`); the dimensions' agreement is checked below."""
+    from pydantic import ValidationError
+
+    from cosim.config.design_models import DesignModelFile
+    from cosim.config.schema import first_error
+
+    try:
+        DesignModelFile.model_validate(data)
+    except ValidationError as exc:
+        raise DesignModelError(source, *first_error(exc)) from None
+
+
 def load_design_model(path=None):
     """Read and check a design-model TOML file.
 
@@ -120,6 +134,7 @@ def load_design_model(path=None):
     path = Path(path) if path is not None else DEFAULT_MODEL_PATH
     source = str(path)
     data = read_toml(path, DesignModelError, missing="file not found")
+    _validate_file(data, source)
 
     A_p = _matrix(data, source, "plant.A_p")
     n_p = A_p.shape[0]
