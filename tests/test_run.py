@@ -233,15 +233,19 @@ def test_interrupted_run_leaves_no_folder(tmp_path, monkeypatch):
     import cosim.sim.loop
 
     calls = {"n": 0}
-    real_check = cosim.sim.loop.Monitor.check
+    real_compile = cosim.sim.loop.Monitor.compile
 
-    def interrupt_midway(self, outputs, commands):
-        calls["n"] += 1
-        if calls["n"] == 2000:                                  # ~17 s into the first flight
-            raise KeyboardInterrupt
-        return real_check(self, outputs, commands)
+    def interrupt_midway(self):
+        check = real_compile(self)                              # the check the loop asks every tick
 
-    monkeypatch.setattr(cosim.sim.loop.Monitor, "check", interrupt_midway)
+        def interrupting(outputs, commands):
+            calls["n"] += 1
+            if calls["n"] == 2000:                              # ~17 s into the first flight
+                raise KeyboardInterrupt
+            return check(outputs, commands)
+        return interrupting
+
+    monkeypatch.setattr(cosim.sim.loop.Monitor, "compile", interrupt_midway)
     scenario = load_scenario(SCEN / "stab_runaway.toml", overrides=SHARED)
     runs = tmp_path / "runs"
     with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
