@@ -7,6 +7,7 @@ Parses arguments and delegates; each command lives in ``cosim/commands/<name>.py
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 
 from cosim.infra.errors import InputError
@@ -72,3 +73,8 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader closed the pipe (``cosim schema scenario | head``): what it wanted it has. Point
+        # stdout at /dev/null so the interpreter's final flush does not raise a second time.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
