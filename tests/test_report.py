@@ -90,7 +90,9 @@ def test_report_is_one_self_contained_page_with_figures_thresholds_and_provenanc
     assert [p.name for p in out.parent.iterdir()] == ["report.html"]     # no temporary file left behind
     page = out.read_text()
     images = pngs(page)
-    assert len(images) == 6                              # states, surfaces, observer, linear, oscillation, chatter
+    # states, surfaces, observer, linear, oscillation, chatter, and the FPA against the lock-step prediction
+    # (validity); the last was missed while its <img> quoted its src differently from the others
+    assert len(images) == 7
     assert all(img.shape[0] > 200 and img.shape[1] > 400 for img in images)
     assert "could not be drawn" not in page
     assert "http://" not in page and "https://" not in page and "<script" not in page   # nothing fetched
@@ -118,7 +120,7 @@ def test_report_states_chatter_plainly(tmp_path, scenario):
     # The synthetic elevator follows the stabilizer (-2.2 x), so it chatters too: the page says what the metric says.
     assert metrics["chatter"]["elevator"]["detected"]
     assert re.search(r"elevator: <span class='fail'>CHATTER</span>", page)
-    assert len(pngs(page)) == 6
+    assert len(pngs(page)) == 7                         # the seven figures of the test above
 
 
 def test_report_of_a_short_diverged_run_with_missing_columns(tmp_path, scenario):
