@@ -68,6 +68,12 @@ class PlantFailure(RuntimeError):
     """
 
 
+class ControllerFailure(RuntimeError):
+    """A controller failed during a run: an FMU returned an error status, a user's class raised or
+    returned commands of the wrong shape (a run outcome, "failed", with the data kept; not a bug).
+    """
+
+
 def _read_bytes(path, error_type, missing):
     """The bytes of the regular file ``path``; every way the read can fail raises ``error_type``."""
     source = str(path)
