@@ -176,7 +176,7 @@ def test_stepper_is_step_to_the_last_bit(design, mode):
     big = np.full(ctrl.result_size + 7, np.nan)
     result = big[5:5 + ctrl.result_size]                  # a view inside a larger row, as the loop's
     x = ctrl.initial_state(ys[0])
-    context = ctrl.new_context(x, result=result)
+    context = ctrl.flight_context(state=x, result=result)
     step = ctrl.stepper(context)
     for k, (y, r) in enumerate(zip(ys, refs)):
         x_next, out = ctrl.step(k / RATE_HZ, x, y, r)
@@ -200,10 +200,10 @@ def test_the_controller_holds_no_flight_state(design, mode):
     other_ys = ys[::-1].copy()                               # a second, different flight
     alone = []
     for signals in (ys, other_ys):
-        context = ctrl.new_context(ctrl.initial_state(signals[0]))
+        context = ctrl.flight_context(signals[0])
         step = ctrl.stepper(context)
         alone.append([step(*map(float, y), float(r)) for y, r in zip(signals, refs)])
-    a, b = ctrl.new_context(ctrl.initial_state(ys[0])), ctrl.new_context(ctrl.initial_state(other_ys[0]))
+    a, b = ctrl.flight_context(ys[0]), ctrl.flight_context(other_ys[0])
     step_a, step_b = ctrl.stepper(a), ctrl.stepper(b)
     together = ([], [])
     for k in range(len(refs)):
@@ -219,6 +219,6 @@ def test_the_controller_holds_no_flight_state(design, mode):
 def test_a_context_refuses_a_result_buffer_it_cannot_fill(design):
     ctrl = Controller.from_design(design, TRIM, RATE_HZ, rho=2.0, delta=0.05)
     with pytest.raises(ValueError, match="contiguous"):
-        ctrl.new_context(result=np.empty(ctrl.result_size + 1))
+        ctrl.flight_context(result=np.empty(ctrl.result_size + 1))
     with pytest.raises(ValueError, match="contiguous"):
-        ctrl.new_context(result=np.empty(2 * ctrl.result_size)[::2])
+        ctrl.flight_context(result=np.empty(2 * ctrl.result_size)[::2])

@@ -71,9 +71,20 @@ def test_the_ism_uio_controller_satisfies_the_controller_protocol(design, mode):
     ctrl = Controller.from_design(design, TRIM, 60, mode=mode)
     assert isinstance(ctrl, controller_protocol.Controller)
     _check_signatures(ctrl, controller_protocol.Controller)
-    context = ctrl.new_context(ctrl.initial_state([0.0, TRIM.vtas_mps, TRIM.theta_rad]))
+    assert isinstance(ctrl, controller_protocol.ZeroCopyController)
+    _check_signatures(ctrl, controller_protocol.ZeroCopyController)
+    inputs0 = [0.0, TRIM.vtas_mps, TRIM.theta_rad, TRIM.fpa_rad]
+    context = ctrl.new_context(inputs0)
     assert isinstance(context, controller_protocol.ControllerContext)
     assert "x_r" in ctrl.state_names and len(context.state) == len(ctrl.state_names)
+    # The protocol's step is the loop's stepper: [commands, sigma], the same numbers.
+    fast = ctrl.flight_context(inputs0)
+    step = ctrl.stepper(fast)
+    for k in range(5):
+        inputs = [0.01 * k, TRIM.vtas_mps + 0.1 * k, TRIM.theta_rad, TRIM.fpa_rad + 0.01]
+        res = context.step(k / 60, inputs)
+        assert res[:3] == list(step(*inputs)) and res[3:] == fast.sigma.tolist()
+        assert len(res) == 3 + len(ctrl.diagnostic_names)
 
 
 def test_both_plants_refuse_an_unknown_surface_with_one_error(design, airframe):

@@ -212,7 +212,7 @@ def test_engine_lag_is_a_scenario_setting(tmp_path):
     assert load_scenario(write(tmp_path, BASE), {"engine.lag_s": 1.0}).engine_lag_s == 1.0
     refused(tmp_path, BASE + "\n[engine]\nlag_s = 0.0\n", "engine.lag_s", "must be in (0, 5] s")
     refused(tmp_path, BASE + "\n[engine]\nspool_s = 1.0\n", "engine.spool_s", "unknown key")
-    refused(tmp_path, BASE + "\n[noise]\nalpha_rad = 0.1\n", "noise.alpha_rad", "unknown key")
+    refused(tmp_path, BASE + "\n[noise]\nbeta_rad = 0.1\n", "noise.beta_rad", "unknown key")
 
 
 def test_expected_failure_needs_a_reason(tmp_path):

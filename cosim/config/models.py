@@ -10,7 +10,8 @@ A rule that fails raises :func:`fail` with the path (relative to the model) of t
 :mod:`cosim.config.schema` turns the first error into ``file: dotted.key: reason``.
 
 Adding a fault kind is adding a class with ``kind: Literal["name"]`` to :data:`Fault`; the
-``[controller]`` table's kinds will be a union on ``kind`` built the same way.
+``[controller]`` table's kinds are a union on ``kind`` built the same way
+(:mod:`cosim.config.controller_models`).
 """
 
 from __future__ import annotations
@@ -25,27 +26,21 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, WrapValidato
 from pydantic_core import PydanticCustomError
 
 from cosim import PROJECT_ROOT
-from cosim.config.names import MEAS_NAMES, METRIC_NAMES, SURFACES
+from cosim.config.names import METRIC_NAMES, SURFACES
 from cosim.config.reference import DEFAULT_PREFILTER_TAU_S, PREFILTERS
-from cosim.infra.errors import ScenarioError, read_json
 from cosim.infra.units import TIME_EPS_S as _TIME_EPS_S
 
 FAULT_KINDS = ("jam", "runaway", "hardover", "loss_of_effectiveness", "airframe_damage")
 GAINS = ("paper", "synthesized")
 TURBULENCE_KINDS = ("milspec", "tustin")
-NOISE_SIGNALS = MEAS_NAMES          # the measured outputs of the paper's y (Section 4)
+#: The measured signals a controller may read, each with its own noise (controller_models.SIGNAL_NAMES).
+NOISE_SIGNALS = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m")
 STOPS = ("max", "min")
 
 # Defaults of the paper's worked example (seed paper, Section 4 and 4.1).
 DESIGN_MASS_KG = 263000.0
 DESIGN_VTAS_MPS = 92.6
 DESIGN_ALTITUDE_M = 600.0
-PAPER_RHO = 2.0                   # Section 4.1: "the modulation gain is chosen as rho = 2"
-# The paper smooths with delta = 0.01 (Section 4.1). With 120 Hz sampling, JSBSim's one-frame input
-# delay and the airframe's actuator lags and rate limits, the smoothed sigma loop needs a wider
-# boundary layer. The default is the shared flight configuration's 0.25, chosen from the recorded
-# sweep campaigns/config_study*.toml by criteria stated before it was read (scenarios/README.md).
-DEFAULT_DELTA = 0.25
 DEFAULT_DAMAGE_FRACTION = 0.1     # Section 4: "a 10% change in the aerodynamic coefficients" (A^delta)
 
 #: A scenario name names its run folder: a plain file name, nothing a path could read differently.
@@ -54,150 +49,10 @@ _NAME_RULE = ("must be a plain name of up to 100 letters, digits, '_', '-' and '
               "with '.' (it names the run folder)")
 
 
-@dataclass(frozen=True)
-class Bound:
-    """The physical range of a numeric key: ``low <= value <= high`` (strict where ``*_open``),
-    with the reason the range is that size (it is part of the error message)."""
-    low: float
-    high: float
-    unit: str
-    reason: str
-    low_open: bool = False
-    high_open: bool = False
-
-    def check(self, value):
-        """None when ``value`` is inside, else the sentence saying why not."""
-        below = value <= self.low if self.low_open else value < self.low
-        above = value >= self.high if self.high_open else value > self.high
-        if not (below or above):
-            return None
-        left, right = "(" if self.low_open else "[", ")" if self.high_open else "]"
-        unit = f" {self.unit}" if self.unit else ""
-        return f"must be in {left}{self.low:g}, {self.high:g}{right}{unit} ({self.reason}), not {value:g}"
-
-
-#: The physical bounds of the numeric keys (scenarios/README.md, "Bounds", lists them). Rate-dependent
-#: bounds (lags, prefilter) are checked against the scenario's own rates in the loader.
-BOUNDS = {
-    # The plant period must be small against the airframe's fastest dynamics, the elevator's 1/15 s
-    # lag: 60 Hz is a quarter of it (JSBSim's default is 120 Hz). Above 1200 Hz (10x the default)
-    # nothing in the airframe is resolved better while a run's time and memory grow with the rate.
-    "timing.plant_rate_hz": Bound(60, 1200, "Hz", "a period a quarter of the elevator's 1/15 s lag or "
-                                  "less; at most 10x JSBSim's default 120 Hz"),
-    # A sampled law acts like its continuous design when sampled ~10x faster than the loop it closes:
-    # the elevator actuator's 15 rad/s (2.4 Hz) bandwidth gives 25 Hz.
-    "timing.controller_rate_hz": Bound(25, 1200, "Hz", "about 10x the elevator actuator's 15 rad/s "
-                                       "(2.4 Hz) bandwidth; at most the plant rate's bound"),
-    # B747-400: operating empty mass 178,756 kg (394,100 lb), maximum take-off mass 396,893 kg
-    # (875,000 lb), Boeing 747-400 Airplane Characteristics for Airport Planning; the design point
-    # is 263 t. The airframe's own empty mass (172.4 t) is below that range.
-    "initial.mass_kg": Bound(178756.0, 396893.0, "kg", "B747-400 operating empty mass 394,100 lb to "
-                             "maximum take-off mass 875,000 lb"),
-    # 50 m/s (97 kt) is below a B747's stall speed at any mass, even with landing flaps (the clean
-    # airframe at 263 t does not trim at 52, 55 or 60 m/s, measured); the mass-dependent stall is the
-    # trim's to find. 180 m/s is the harness monitor's vtas_max_mps (cosim/sim/loop.py Monitor, ~350 kt
-    # TAS, near the B747-400's VMO of 365 KCAS at low altitude): a run above it is stopped at once.
-    "initial.vtas_mps": Bound(50.0, 180.0, "m/s", "below 50 m/s no B747 mass can fly; the run monitor "
-                              "stops a flight at 180 m/s", high_open=True),
-    # 30 m is the monitor's altitude_min_m (ground contact; a run below it is stopped at once); the
-    # B747-400's service ceiling is 45,100 ft (13,747 m).
-    "initial.altitude_m": Bound(30.0, 13747.0, "m", "the run monitor stops a flight below 30 m; the "
-                                "B747-400's ceiling is 45,100 ft", low_open=True),
-    # A transport climbs at a few degrees (the paper's steps are 3 deg; a B747 at full thrust and light
-    # weight ~10 deg) and descends at ~3 deg on a glide slope; 15 deg covers both with margin.
-    "initial.fpa_deg": Bound(-15.0, 15.0, "deg", "beyond any transport's climb or descent angle"),
-    "reference.fpa.fpa_deg": Bound(-15.0, 15.0, "deg", "beyond any transport's climb or descent angle"),
-    # The paper uses rho = 2 and delta = 0.01 (Section 4.1). Plausibility bounds: ten times the paper's
-    # rho; delta from a tenth of the paper's (which is already unstable on the airframe,
-    # nominal_paper_delta.toml) to 40x the shared configuration's 0.25 (the sliding term is then a
-    # weak linear gain rho/delta).
-    "controller.rho": Bound(0.0, 20.0, "", "0 flies the linear law; 10x the paper's rho = 2"),
-    "controller.delta": Bound(1e-3, 10.0, "", "a tenth of the paper's 0.01 to 40x the default 0.25"),
-    # Above 20 s (the length of the paper's FPA steps, Section 4.1) a prefiltered step never settles.
-    "reference.prefilter_tau_s": Bound(0.0, 20.0, "s", "at most the 20 s length of the paper's FPA "
-                                       "steps", low_open=True),
-    # Surface actuators. 0.1 deg/s is a tenth of the airframe's jackscrew-like 1 deg/s stabilizer:
-    # slower, the surface barely moves in a run, which is a jam (a fault kind). 100 deg/s is above
-    # transport power control units (30-40 deg/s, cosim/plants/actuators.py) and most fighters'.
-    "actuators.rate_limit_deg_s": Bound(0.1, 100.0, "deg/s", "slower is a jam (a fault kind); faster "
-                                        "than any aircraft surface actuator of this class"),
-    # A lag longer than 1 s (10x the stabilizer's 0.1 s, 15x the elevator's 1/15 s) is no longer a
-    # hydraulic actuator; the lower bound (half a plant period) is checked in the loader.
-    "actuators.lag_s": Bound(0.0, 1.0, "s", "10x the airframe's stabilizer lag", low_open=True),
-    # The airframe's travel is -20..+17 deg (elevator) and -12..+3 deg (stabilizer); no tail surface
-    # of a transport travels beyond +-30 deg.
-    "actuators.travel_deg": Bound(-30.0, 30.0, "deg", "no transport tail surface travels beyond 30 deg"),
-    # 14 CFR 33.73(b): an engine must go from flight idle to 95 % of take-off thrust in 5 s, i.e. a
-    # first-order lag of ~1.7 s; 5 s (95 % in 15 s) allows a badly degraded engine, not more.
-    "engine.lag_s": Bound(0.0, 5.0, "s", "3x the ~1.7 s lag of 14 CFR 33.73(b)'s 5 s spool-up",
-                          low_open=True),
-    # Runaway rates: below 0.01 deg/s the surface moves under 1 deg in 100 s, indistinguishable from a
-    # jam (a fault kind); above the actuator bound no actuator follows it.
-    "faults.rate_deg_s": Bound(0.01, 100.0, "deg/s", "slower is a jam; faster than any surface actuator"),
-    "faults.position_deg": Bound(-30.0, 30.0, "deg", "no transport tail surface travels beyond 30 deg"),
-    "faults.effectiveness": Bound(0.0, 1.0, "", "1 is nominal, 0 is no surface", True, True),
-    # The airframe scales the lift-curve slope, Cm_alpha and Cm_q terms: 10 % (the paper's A^delta)
-    # removes 4.6 % of the trimmed lift (aircraft/b747_ftc/README.md); 50 % is five times the paper's.
-    "faults.damage_fraction": Bound(0.0, 0.5, "", "up to 5x the paper's 10 % change", low_open=True),
-    # MIL-F-8785C: wind speed at 20 ft of 15 / 30 / 45 kt for light / moderate / severe turbulence;
-    # 25 m/s (49 kt) is above severe.
-    "turbulence.wind_speed_mps": Bound(0.0, 25.0, "m/s", "above MIL-F-8785C's severe 45 kt at 20 ft"),
-    "turbulence.severity": Bound(1, 7, "", "MIL-F-8785C probability-of-exceedance index"),
-    # JSBSim stores the turbulence seed in an int property.
-    "seed.turbulence": Bound(0, 2**31 - 1, "", "JSBSim reads the seed as a 32-bit int"),
-    # Sensor noise standard deviations: a rate gyro's noise is ~0.01 deg/s, an air-data airspeed's a
-    # fraction of a m/s; the bounds are far above (0.1 rad = 5.7 deg is twice the paper's 3 deg step)
-    # and mark a failed sensor, not noise.
-    "noise.q_rad_s": Bound(0.0, 0.1, "rad/s", "above it the signal is a failed sensor, not noise"),
-    "noise.vtas_mps": Bound(0.0, 10.0, "m/s", "above it the signal is a failed sensor, not noise"),
-    "noise.theta_rad": Bound(0.0, 0.1, "rad", "above it the signal is a failed sensor, not noise"),
-    # A B747-400 flies ~15 h on full tanks (range ~13,450 km at ~900 km/h); a run longer than the
-    # aeroplane can fly is not a flight (fuel is frozen in the harness). Memory is checked as well.
-    "scenario.duration_s": Bound(0.0, 54000.0, "s", "15 h, a B747-400's endurance", low_open=True),
-}
-
-
-# ----------------------------------------------------------------------------------------------
-# Field types
-
-
-def fail(reason, *at):
-    """Raise a rule's failure: ``reason`` in words, ``at`` the key it blames relative to the model."""
-    raise PydanticCustomError("cosim", "{reason}", {"reason": reason, "at": at})
-
-
-#: TOML's types, strictly: an integer is a number, a boolean is neither.
-Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-Integer = Annotated[int, Field(strict=True)]
-Text = Annotated[str, Field(strict=True)]
-Flag = Annotated[bool, Field(strict=True)]
-
-_BOUND_ERRORS = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
-
-
-def bounded(key, integer=False):
-    """The type of a numeric key with the physical bound ``BOUNDS[key]``: JSON Schema limits, the
-    reason as its description, and the bound's own sentence when a value is outside."""
-    bound = BOUNDS[key]
-    limits = {("gt" if bound.low_open else "ge"): bound.low, ("lt" if bound.high_open else "le"): bound.high}
-
-    def check(value, handler):
-        try:
-            return handler(value)
-        except ValidationError as exc:
-            if exc.errors()[0]["type"] in _BOUND_ERRORS:
-                fail(bound.check(value))
-            raise
-
-    unit = f" ({bound.unit})" if bound.unit else ""
-    return Annotated[int if integer else float,
-                     Field(strict=True, allow_inf_nan=False, description=f"{bound.reason}{unit}", **limits),
-                     WrapValidator(check)]
-
-
-class Table(BaseModel):
-    """One TOML table: frozen, unknown keys refused, TOML's types taken as they are."""
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+from cosim.config.controller_models import (  # noqa: E402,F401  (re-exported)
+    CONTROLLER_KINDS, DEFAULT_DELTA, PAPER_RHO, Controller, IsmUioController, check_artifact)
+from cosim.config.fields import (  # noqa: E402,F401  (re-exported: the loaders import them from here)
+    BOUNDS, Bound, Flag, Integer, Number, Table, Text, bounded, fail)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -264,30 +119,6 @@ class InitialTable(Table):
     vtas_mps: bounded("initial.vtas_mps") = DESIGN_VTAS_MPS
     altitude_m: bounded("initial.altitude_m") = DESIGN_ALTITUDE_M
     fpa_deg: bounded("initial.fpa_deg") = 0.0
-
-
-class ControllerTable(Table):
-    """``[controller]``: the ISM/UIO law's gains and smoothing (today the only controller kind)."""
-    gains: Literal["paper", "synthesized"] | None = Field(None, description="default 'paper'; not with artifact")
-    rho: bounded("controller.rho") = PAPER_RHO
-    delta: bounded("controller.delta") = DEFAULT_DELTA
-    adaptive_rho: Flag = False
-    artifact: Text | None = Field(None, description="a design artifact (JSON) from `cosim design`")
-
-    @field_validator("artifact")
-    @classmethod
-    def _readable_artifact(cls, artifact):
-        path = Path(artifact) if Path(artifact).is_absolute() else PROJECT_ROOT / artifact
-        check_artifact(path)
-        return artifact
-
-    @model_validator(mode="after")
-    def _exclusive(self):
-        if self.artifact is not None and "gains" in self.model_fields_set:
-            fail("give either gains or artifact (the artifact carries its gains)", "gains")
-        if self.adaptive_rho and "rho" in self.model_fields_set:
-            fail("not used with adaptive_rho = true (the gain comes from (47), (50))", "rho")
-        return self
 
 
 class FpaStepTable(Table):
@@ -420,6 +251,9 @@ class NoiseTable(Table):
     q_rad_s: bounded("noise.q_rad_s") = 0.0
     vtas_mps: bounded("noise.vtas_mps") = 0.0
     theta_rad: bounded("noise.theta_rad") = 0.0
+    alpha_rad: bounded("noise.alpha_rad") = 0.0
+    fpa_rad: bounded("noise.fpa_rad") = 0.0
+    altitude_m: bounded("noise.altitude_m") = 0.0
 
 
 Metric = Literal[METRIC_NAMES]
@@ -430,7 +264,7 @@ class ScenarioFile(Table):
     scenario: ScenarioTable
     timing: TimingTable = Field(default_factory=TimingTable)
     initial: InitialTable = Field(default_factory=InitialTable)
-    controller: ControllerTable = Field(default_factory=ControllerTable)
+    controller: Controller = Field(default_factory=IsmUioController)
     reference: ReferenceTable = Field(default_factory=ReferenceTable)
     actuators: dict[Surface, ActuatorTable] = Field(default_factory=dict)
     engine: EngineTable = Field(default_factory=EngineTable)
@@ -452,7 +286,7 @@ class ScenarioFile(Table):
 UNKNOWN_KEY = {"actuators": f"unknown surface; known: {', '.join(SURFACES)}",
                "thresholds": "unknown metric (see scenarios/README.md for the list)"}
 #: The discriminators' values, which pydantic puts in an error's location.
-UNION_TAGS = frozenset(FAULT_KINDS)
+UNION_TAGS = frozenset(FAULT_KINDS) | frozenset(CONTROLLER_KINDS)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -528,33 +362,3 @@ def _overlap(a, b):
     a_end = math.inf if a.end_s is None else a.end_s
     b_end = math.inf if b.end_s is None else b.end_s
     return a.start_s < b_end and b.start_s < a_end
-
-
-#: What Controller.from_design reads from an artifact: matrices, and the autothrottle gains.
-_ARTIFACT_MATRICES = ("A", "C", "A0", "L", "H", "F", "G", "L_r", "B2")
-
-
-def check_artifact(path):
-    """The design artifact must be a readable JSON object with the matrices the controller reads."""
-    import numpy as np
-
-    if not path.exists():
-        fail(f"no such design artifact {path}")
-    try:
-        data = read_json(path, ScenarioError)
-    except ScenarioError as exc:
-        fail(f"design artifact {path}: {exc.reason}")
-    if not isinstance(data, dict):
-        fail(f"design artifact {path}: not a JSON object")
-    for key in _ARTIFACT_MATRICES:
-        if key not in data:
-            fail(f"design artifact {path}: no {key!r} matrix")
-        try:
-            matrix = np.array(data[key], dtype=float)
-        except (TypeError, ValueError):
-            fail(f"design artifact {path}: {key!r} is not a numeric matrix")
-        if matrix.ndim not in (1, 2) or not np.isfinite(matrix).all():
-            fail(f"design artifact {path}: {key!r} is not a finite matrix")
-    gains = data.get("autothrottle")
-    if not (isinstance(gains, dict) and all(isinstance(gains.get(k), (int, float)) for k in ("Kp", "Ki"))):
-        fail(f"design artifact {path}: no autothrottle Kp and Ki")

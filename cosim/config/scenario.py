@@ -27,6 +27,8 @@ from cosim.config.models import (  # noqa: F401  (the names the rest of the code
     BOUNDS, DEFAULT_DAMAGE_FRACTION, DEFAULT_DELTA, DEFAULT_PREFILTER_TAU_S, DESIGN_ALTITUDE_M,
     DESIGN_MASS_KG, DESIGN_VTAS_MPS, FAULT_KINDS, GAINS, NOISE_SIGNALS, PAPER_RHO, PREFILTERS, STOPS,
     SURFACES, TURBULENCE_KINDS, Bound)
+from cosim.config.controller_specs import (  # noqa: F401  (re-exported)
+    ControllerSpec, FmuSpec, PythonSpec, StateSpaceSpec, build_spec)
 from cosim.config.names import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES, OUTPUT_NAMES
 from cosim.config.reference import FpaStep, ReferenceSpec, paper_fpa_series  # noqa: F401  (re-exported)
 from cosim.config.schema import first_error
@@ -58,16 +60,6 @@ class Initial:
     vtas_mps: float = DESIGN_VTAS_MPS
     altitude_m: float = DESIGN_ALTITUDE_M
     fpa_deg: float = 0.0
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """Which gains and which law. ``gains`` is None exactly when a design ``artifact`` is given."""
-    gains: str | None = "paper"
-    rho: float = PAPER_RHO
-    delta: float = DEFAULT_DELTA
-    adaptive_rho: bool = False
-    artifact: str | None = None
 
 
 @dataclass(frozen=True)
@@ -125,6 +117,9 @@ class NoiseSpec:
     q_rad_s: float = 0.0
     vtas_mps: float = 0.0
     theta_rad: float = 0.0
+    alpha_rad: float = 0.0
+    fpa_rad: float = 0.0
+    altitude_m: float = 0.0
 
     @property
     def enabled(self) -> bool:
@@ -143,7 +138,7 @@ class Scenario:
     airframe: str
     timing: Timing
     initial: Initial
-    controller: ControllerSpec
+    controller: ControllerSpec | StateSpaceSpec | PythonSpec | FmuSpec
     reference: ReferenceSpec
     faults: tuple[FaultSpec, ...]
     actuators: tuple[tuple[str, ActuatorOverride], ...]
@@ -166,9 +161,20 @@ class Scenario:
     def threshold_map(self) -> dict:
         return dict(self.thresholds)
 
+    @property
+    def design_gains(self) -> str | None:
+        """The gain set of the design flown: the paper's law's, or "paper" for the other kinds (their
+        runs use the design for the paper's linear model only: the twins and the lock-step prediction)."""
+        return self.controller.gains if self.controller.kind == "ism_uio" else "paper"
+
+    @property
+    def allocation_weights(self) -> tuple | None:
+        """The paper's law's allocation weights, or None (W = I)."""
+        return getattr(self.controller, "allocation_weights", None)
+
     def artifact_path(self) -> Path | None:
         """The design artifact's path (relative paths are relative to the project root), or None."""
-        if self.controller.artifact is None:
+        if getattr(self.controller, "artifact", None) is None:
             return None
         path = Path(self.controller.artifact)
         return path if path.is_absolute() else PROJECT_ROOT / path
@@ -192,7 +198,17 @@ class Scenario:
         d = self.as_dict()
         d.pop("source")
         d.pop("overrides")
+        # Keys added after baselines were accepted are left out at their default, so a scenario that
+        # does not use them keeps its hash (and its baseline and history).
+        for table, key, default in _LATER_DEFAULTS:
+            if d[table].get(key, default) == default:
+                d[table].pop(key, None)
         return hash_object(d)
+
+
+#: (table, key, default) of the keys :attr:`Scenario.hash` leaves out at their default.
+_LATER_DEFAULTS = (("controller", "kind", "ism_uio"), ("controller", "allocation_weights", None),
+                   ("noise", "alpha_rad", 0.0), ("noise", "fpa_rad", 0.0), ("noise", "altitude_m", 0.0))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -286,8 +302,7 @@ def _build(raw, source, overridden, applied):
         key, reason = first_error(exc, models.UNION_TAGS, models.UNKNOWN_KEY, models.FAULT_PARAMS)
         raise ScenarioError(source, _display(key, overridden), reason) from None
     sc, c, ref = f.scenario, f.controller, f.reference
-    controller = ControllerSpec(gains=None if c.artifact is not None else (c.gains or "paper"), rho=c.rho,
-                                delta=c.delta, adaptive_rho=c.adaptive_rho, artifact=c.artifact)
+    controller = build_spec(c, source, f.timing.controller_rate_hz)
     if ref.fpa is None:
         steps = paper_fpa_series(sc.duration_s, base_deg=f.initial.fpa_deg)
     else:
@@ -322,7 +337,7 @@ def estimate_run_bytes(scenario):
     frames = scenario.n_control_steps * scenario.timing.plant_steps_per_control + 1
     n, l = len(OBS_NAMES), 1          # the design's states and sliding channels (the paper's: 5, 1)
     noisy, faulty = scenario.noise.enabled, bool(scenario.faults)
-    adaptive = scenario.controller.adaptive_rho
+    adaptive = getattr(scenario.controller, "adaptive_rho", False)
     n_out, n_cmd, n_meas = len(OUTPUT_NAMES), len(CMD_NAMES), len(MEAS_NAMES)
     # Recorder: next.x_r/eps, ctrl commands, sigma, obs_d, v_l, plant, meas?, cmd?, rho?, fault.active.
     recorder = 2 + n_cmd + l + n + l + n_out + (n_meas if noisy else 0) + (n_cmd if faulty else 0) \

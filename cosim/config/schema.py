@@ -26,10 +26,14 @@ def type_name(value):
             int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
 
 
+#: Tables that are themselves a union on ``kind`` (their tag follows the table's name).
+_UNION_TABLES = ("controller",)
+
+
 def dotted(loc, tags=frozenset()):
     """``("faults", 0, "runaway", "rate_deg_s")`` -> ``faults[0].rate_deg_s``.
 
-    A union's tag after a list index, or any tag written ``<like this>`` (pydantic names the member
+    A union's tag after a list index or a union table's name (``controller``), or any tag written ``<like this>`` (pydantic names the member
     it tried), and the ``[key]`` marker
     of a dict key are dropped; a key holding ``.`` or ``[`` is quoted (``parameters."a.b"``).
     """
@@ -38,7 +42,8 @@ def dotted(loc, tags=frozenset()):
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part == "[key]" or (part in tags and (isinstance(previous, int) or part.startswith("<"))):
+        elif part == "[key]" or (part in tags and (isinstance(previous, int) or part.startswith("<")
+                                                   or previous in _UNION_TABLES)):
             pass
         else:
             name = f'"{part}"' if _PATH_CHARS.search(part) else part
@@ -67,6 +72,12 @@ def first_error(exc, tags=frozenset(), unknown=None, fault_params=(), required=N
     kind, ctx, value = err["type"], err.get("ctx") or {}, err.get("input")
     if kind in ("union_tag_invalid", "union_tag_not_found"):
         loc += (ctx["discriminator"].strip("'"),)
+    if kind == "union_kind":              # a table chosen by a callable on its ``kind`` (default given)
+        loc += ("kind",)
+        given = value.get("kind") if isinstance(value, dict) else value
+        reason = (f"must be a string, not {type_name(given)}" if not isinstance(given, str)
+                  else f"must be one of {ctx['expected']}, not {given!r}")
+        return dotted(loc, tags), reason
     key = dotted(loc, tags)
     if kind in ("missing", "too_short") and key in (required or {}):
         return key, required[key]

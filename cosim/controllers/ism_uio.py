@@ -30,10 +30,11 @@ import numpy as np
 
 from cosim.infra.discretize import zoh
 
-from cosim.config.names import MEAS_NAMES
+from cosim.config.names import CMD_NAMES, OBS_NAMES
+from cosim.controllers.protocol import COMMAND_NAMES
 
-#: Commands the controller returns, absolute, in the plants' INPUT_NAMES order.
-COMMAND_NAMES = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
+#: The signals the law reads (the paper's y = [q, V, theta] and the FPA reference), in step order.
+INPUT_NAMES = ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")
 #: fixed rho, the adaptive rho of (47) and (50), or the linear law alone (rho = 0).
 MODES = ("fixed", "adaptive", "linear")
 
@@ -183,7 +184,8 @@ class ControllerStep(NamedTuple):
 
 class ControllerContext:
     """What one flight of a :class:`Controller` changes (Drake's Context): made by
-    :meth:`Controller.new_context`, advanced by the function of :meth:`Controller.stepper`.
+    :meth:`Controller.new_context` or :meth:`Controller.flight_context`, advanced by the function
+    of :meth:`Controller.stepper` (or :meth:`step`, the Controller protocol's way).
 
     Attributes
     ----------
@@ -195,12 +197,25 @@ class ControllerContext:
         The result ``[x_next, u, sigma, x_hat, v_l]`` of the last step (see :meth:`Controller.unpack`).
     rho : float
         The modulation gain the last step used (``Controller.rho`` unless adaptive).
+    x_r0 : float
+        The autothrottle integrator at t = 0 (the recorded ``ctrl.x_r`` starts from it).
     """
 
-    __slots__ = ("w", "state", "result", "rho")
+    __slots__ = ("w", "state", "result", "rho", "x_r0", "sigma", "_step")
 
-    def __init__(self, w, state, result, rho):
-        self.w, self.state, self.result, self.rho = w, state, result, rho
+    def __init__(self, w, state, result, rho, sigma):
+        self.w, self.state, self.result, self.rho, self.sigma = w, state, result, rho, sigma
+        self.x_r0 = 0.0
+        self._step = None
+
+    def step(self, t_s, inputs):
+        """The Controller protocol's step: ``inputs`` = [q, V_tas, theta, fpa_ref] (absolute) ->
+        ``[elevator, stabilizer, epr, *sigma]`` (absolute commands, then the switching function)."""
+        u = self._step(float(inputs[0]), float(inputs[1]), float(inputs[2]), float(inputs[3]))
+        return list(u) + self.sigma.tolist()
+
+    def close(self):
+        """Nothing to release."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,23 +343,64 @@ class Controller:
         -----
         Runs :meth:`stepper` on a fresh context, so the loop's path and this one are one code.
         """
-        context = self.new_context(x)
+        context = self.flight_context(state=x)
         self.stepper(context)(float(y_meas[0]), float(y_meas[1]), float(y_meas[2]), float(fpa_ref_rad))
         res = context.result
         return res[:self.n + self.l + 2], self.unpack(res, context.rho)
 
-    # -- allocation-free stepping (the loop) --------------------------------------------------------
-    def new_context(self, x=None, result=None):
-        """A fresh :class:`ControllerContext` for one flight, holding the state ``x`` if given.
+    # -- the Controller protocol ---------------------------------------------------------------------
+    input_names = INPUT_NAMES
+
+    @property
+    def diagnostic_names(self):
+        """The switching function (65): ``sigma``, or ``sigma0``.. with several surfaces."""
+        return ("sigma",) if self.l == 1 else tuple(f"sigma{i}" for i in range(self.l))
+
+    def new_context(self, inputs0):
+        """A fresh flight from tick 0's inputs ``[q, V_tas, theta, fpa_ref]`` (absolute), stepped by
+        its ``step(t_s, inputs)``."""
+        context = self.flight_context(inputs0)
+        context._step = self.stepper(context)
+        return context
+
+    # -- allocation-free stepping (the loop's fast path) -----------------------------------------------
+    @property
+    def lead(self):
+        """Entries of the result before what the loop records: z and the sigma integral of x_next."""
+        return self.n + self.l
+
+    @property
+    def record_groups(self):
+        """``(prefix, names, internal)`` laid over ``result[lead:]``: x_next's x_r and eps (the next
+        row's ctrl.x_r), the commands, sigma, and the estimate and linear law the table derives from."""
+        return (("next", ("x_r", "eps"), True), ("ctrl", CMD_NAMES, False), ("ctrl", self.diagnostic_names, False),
+                ("obs_d", tuple(f"x{i}" for i in range(self.n)), True),
+                ("v_l", tuple(f"v{i}" for i in range(self.l)), True))
+
+    @property
+    def recorded_attributes(self):
+        """Context attributes recorded per tick as ``ctrl.<name>``: the adaptive gain."""
+        return ("rho",) if self.mode == "adaptive" else ()
+
+    @property
+    def derived_ctrl_names(self):
+        """The ``ctrl.*`` columns :meth:`table_columns` derives (placed after the recorded ones)."""
+        return ("ctrl.x_r",) if self.mode == "adaptive" else ("ctrl.x_r", "ctrl.rho")
+
+    def flight_context(self, inputs0=None, result=None, *, state=None):
+        """A fresh :class:`ControllerContext` for one flight.
 
         Parameters
         ----------
-        x : array_like, optional
-            Initial state (see :attr:`state_names`), e.g. :meth:`initial_state`.
+        inputs0 : array_like, optional
+            Tick 0's inputs ``[q, V_tas, theta, ...]`` (absolute): the state is :meth:`initial_state`
+            of them.
         result : ndarray, optional
             C-contiguous float64 vector of :attr:`result_size` entries that receives every step's
             result (the loop passes a view of its recording row, so nothing is copied there);
             default: a new array.
+        state : array_like, optional
+            The state itself (see :attr:`state_names`), instead of ``inputs0``.
         """
         nx = self.n + self.l + 1
         w = np.zeros(self.M.shape[1])
@@ -354,10 +410,53 @@ class Controller:
         elif (not isinstance(result, np.ndarray) or result.dtype != np.float64
               or result.shape != (self.result_size,) or not result.flags.c_contiguous):
             raise ValueError(f"result must be a C-contiguous float64 vector of {self.result_size} entries")
-        context = ControllerContext(w, w[:nx + 1], result, self.rho)
-        if x is not None:
-            context.state[:] = x
+        i_s = nx + 4
+        context = ControllerContext(w, w[:nx + 1], result, self.rho, result[i_s:i_s + self.l])
+        if inputs0 is not None:
+            context.state[:] = self.initial_state(inputs0)
+        elif state is not None:
+            context.state[:] = state
+        context.x_r0 = float(context.state[nx - 1])
         return context
+
+    def table_columns(self, context, column, trim):
+        """The columns the table derives after a flight: ``ctrl.x_r`` and a fixed ``ctrl.rho``
+        (placed with the recorded ``ctrl.*``), and the observer's ``obs.<state>``,
+        ``obs.err.<state>`` (physical, absolute / x - x_hat) and ``obs.error_norm`` (||T_x x - x_hat||
+        in design coordinates, the norm of the paper's observer error analysis, Figure 1).
+
+        ``column(name)`` gives a recorded column (internal ones too) over the flight's rows.
+        Returns ``(with_ctrl, trailing)``: dicts of name -> array (or constant).
+        """
+        next_x_r = column("next.x_r")
+        rows = len(next_x_r)
+        x_r = np.empty(rows)                      # x_r at the start of each tick: the state the
+        if rows:                                  # tick before advanced it to
+            x_r[0] = context.x_r0
+            x_r[1:] = next_x_r[:rows - 1]
+        with_ctrl = {"ctrl.x_r": x_r}
+        if self.mode != "adaptive":
+            with_ctrl["ctrl.rho"] = self.rho
+        xhat_d = np.ascontiguousarray(np.column_stack([column(f"obs_d.x{i}") for i in range(self.n)])) \
+            if rows else np.empty((0, self.n))
+        T_x = self.T_x
+        xhat_phys = np.linalg.solve(T_x, xhat_d.T).T
+        x_true = np.column_stack([
+            x_r,
+            column("plant.q_rad_s"),
+            column("plant.vtas_mps") - trim.vtas_mps,
+            column("plant.alpha_rad") - trim.alpha_rad,
+            column("plant.theta_rad") - trim.theta_rad,
+        ])
+        trim_abs = np.array([0.0, 0.0, trim.vtas_mps, trim.alpha_rad, trim.theta_rad])
+        err_d = x_true @ T_x.T - xhat_d
+        trailing = {}
+        est, err = xhat_phys + trim_abs, x_true - xhat_phys
+        for i, name in enumerate(OBS_NAMES):
+            trailing[f"obs.{name}"] = est[:, i]
+            trailing[f"obs.err.{name}"] = err[:, i]
+        trailing["obs.error_norm"] = np.sqrt(np.sum(err_d**2, axis=1))
+        return with_ctrl, trailing
 
     def stepper(self, context):
         """The step of this controller on ``context``, as one function with everything it reads

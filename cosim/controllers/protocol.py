@@ -1,65 +1,101 @@
 """The contract of a controller block, as the loop flies it.
 
-Parameters are immutable; what a flight changes lives in a context the loop owns and hands to the
-controller's stepper (Drake's "only the Context is modified"). ``runtime_checkable``:
-``isinstance(controller, Controller)`` says that every member is there (tests/test_protocols.py
-checks the ISM/UIO controller's signatures too).
+Parameters are immutable; what a flight changes lives in a context the controller makes for it
+(Drake's "only the Context is modified"), so one controller flies the airframe, its fault-free twin
+and the linear twin one after the other. ``runtime_checkable``: ``isinstance(obj, Controller)``
+says that every member is there (tests/test_protocols.py checks every kind's signatures too).
 
-The result vector a step fills is ``[x_next (nx + 1), u (3), sigma (l), x_hat (n), v_l (l)]``
-(``nx = n + l + 1``): the loop lays its recording row around it, so the commands and the named
-diagnostics (``ctrl.sigma*``, the estimate behind ``obs.*``) are recorded without a copy.
+A controller reads named signals (:data:`SIGNAL_NAMES`) and returns the three commands
+(:data:`COMMAND_NAMES`), in its own convention: deviations from trim or absolute values, as the
+scenario's ``controller.signals`` says (:mod:`cosim.controllers.signals` converts). Its named
+diagnostics are recorded per tick as ``ctrl.<name>``.
+
+The paper's law implements the same contract and, besides, :class:`ZeroCopyController`: the loop
+lays its recording row around the law's result vector, so the commands and the diagnostics are
+recorded without a copy (the loop's fast path).
 """
 
 from typing import Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+#: What a controller may read, by name: measured outputs (each with its own optional noise), the
+#: references, and the tracking errors ``fpa_error_rad = fpa_ref - fpa``, ``vtas_error_mps =
+#: vtas_ref - vtas`` (of the measured values).
+SIGNAL_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m",
+                "fpa_ref_rad", "vtas_ref_mps", "fpa_error_rad", "vtas_error_mps")
+#: The measured ones (plant outputs of the same name, plus noise).
+MEASURED_SIGNALS = SIGNAL_NAMES[:6]
+#: What every controller returns, in this order (the plants' INPUT_NAMES).
+COMMAND_NAMES = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
+
 
 @runtime_checkable
 class ControllerContext(Protocol):
-    """One flight's state and scratch."""
+    """One flight's state."""
 
-    #: View of the state (see Controller.state_names).
-    state: np.ndarray
-    #: The last step's result vector.
-    result: np.ndarray
-    #: The modulation gain the last step used.
-    rho: float
+    def step(self, t_s: float, inputs: Sequence[float]) -> Sequence[float]:
+        """Inputs at ``t_s`` (``input_names`` order) -> ``[3 commands, *diagnostics]``.
+
+        The commands are held over ``[t_s, t_s + 1/rate_hz)``; the state advances to
+        ``t_s + 1/rate_hz``. A failure of the controller raises
+        :class:`cosim.infra.errors.ControllerFailure` (the run ends as "failed", data kept).
+        """
+
+    def close(self) -> None:
+        """Release what the flight holds (an FMU instance); called once, whatever happened."""
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """A sampled controller: from the first measurement an initial state, then per tick a step
-    from (t, state, measurements, reference) to commands and named diagnostics."""
+    """A sampled controller: from tick 0's inputs a context, then one step per controller tick."""
 
-    #: Sampling rate (Hz).
+    #: Sampling rate (Hz): the scenario's ``timing.controller_rate_hz``.
     rate_hz: int
-    #: "fixed", "adaptive" (rho changes per step: recorded per tick) or "linear".
-    mode: str
-    #: Fixed modulation gain (recorded as a constant unless adaptive).
-    rho: float
-    #: Design state dimension (size of the estimate x_hat) and number of sliding surfaces.
-    n: int
-    l: int
-    #: Design coordinates of the physical state, x_d = T_x x_phys (for ``obs.*``).
-    T_x: np.ndarray
+    #: The signals it reads each tick (of :data:`SIGNAL_NAMES`), in the order ``step`` takes them.
+    input_names: Sequence[str]
+    #: Recorded per tick as ``ctrl.<name>``, after the commands in the step's result.
+    diagnostic_names: Sequence[str]
+
+    def new_context(self, inputs0: Sequence[float]) -> ControllerContext:
+        """A fresh flight, its state at t = 0 set from tick 0's inputs (``input_names`` order)."""
+
+
+@runtime_checkable
+class ZeroCopyController(Controller, Protocol):
+    """The loop's fast path (the paper's law): the loop owns the result vector.
+
+    The result vector a step fills is laid out as ``lead`` entries the loop does not record, then
+    the groups of :attr:`record_groups` in order, the first being the commands (``ctrl``, the
+    loop's CMD_NAMES).
+    """
 
     @property
-    def state_names(self) -> Sequence[str]:
-        """Names of the state entries (``x_r`` among them: the autothrottle integrator)."""
+    def lead(self) -> int:
+        """Entries of the result before the recorded groups."""
+
+    @property
+    def record_groups(self) -> Sequence[tuple]:
+        """``(prefix, names, internal)`` per group laid over ``result[lead:]``."""
 
     @property
     def result_size(self) -> int:
         """Entries of the result vector a step fills."""
 
-    def initial_state(self, y_meas: Sequence[float]) -> np.ndarray:
-        """State at t = 0 from the first measurement (absolute [q, V_tas, theta])."""
+    @property
+    def recorded_attributes(self) -> Sequence[str]:
+        """Context attributes the loop records per tick as ``ctrl.<name>`` (after each step)."""
 
-    def step(self, t_s: float, x: np.ndarray, y_meas: Sequence[float], fpa_ref_rad: float):
-        """Pure step: ``(x_next, out)``, ``out`` with ``u`` (commands), ``sigma``, ``x_hat``, ``rho``."""
+    @property
+    def derived_ctrl_names(self) -> Sequence[str]:
+        """The ``ctrl.*`` columns :meth:`table_columns` derives, in table order."""
 
-    def new_context(self, x: np.ndarray = None, result: np.ndarray = None) -> ControllerContext:
-        """A fresh context for one flight (state ``x``, results into ``result`` when given)."""
+    def flight_context(self, inputs0: Sequence[float], result: np.ndarray = None):
+        """A fresh flight whose steps fill ``result`` (a view of the loop's recording row)."""
 
-    def stepper(self, context: ControllerContext) -> Callable[[float, float, float, float], Sequence[float]]:
-        """``step(q, vtas, theta, fpa_ref) -> commands`` advancing ``context`` in place."""
+    def stepper(self, context) -> Callable[..., Sequence[float]]:
+        """``step(*inputs) -> commands`` (absolute), advancing ``context`` in place."""
+
+    def table_columns(self, context, column: Callable, trim) -> tuple:
+        """Columns derived after the flight: ``(with_ctrl, trailing)`` dicts of name -> array,
+        ``column(name)`` giving a recorded column (internal ones too) over the flight's rows."""

@@ -94,13 +94,13 @@ def cosim_steps_per_s(quick=False):
     """
     import pandas  # noqa: F401 - fly() builds its table with pandas; its import is not loop cost
 
-    from cosim.controllers.ism_uio import Controller
+    from cosim.controllers.kinds import build_controller
     from cosim.sim.faults import FaultHooks
     from cosim.sim.loop import fly
     from cosim.plants.jsbsim_plant import JSBSimPlant
     from cosim.plants.linear_plant import LinearPlant
     from cosim.sim.references import reference_series
-    from cosim.runs.runner import controller_mode, load_design
+    from cosim.runs.runner import load_design
 
     sc = _scenario(QUICK_DURATION_S if quick else None)
     design, _, _ = load_design(sc)
@@ -114,8 +114,7 @@ def cosim_steps_per_s(quick=False):
         faults = FaultHooks(sc.faults)
         faults.validate(plant)
         lockstep = LinearPlant(design, trim, plant.rate_hz, actuators=overrides)
-        controller = Controller.from_design(design, trim, ctrl_rate, rho=sc.controller.rho,
-                                            delta=sc.controller.delta, mode=controller_mode(sc))
+        controller = build_controller(sc.controller, design, trim, ctrl_rate)
         noise = sc.noise if sc.noise.enabled else None
         t0, c0 = time.perf_counter(), time.thread_time()
         flight = fly(plant, controller, reference, trim, controller_rate_hz=ctrl_rate, faults=faults,

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.controllers.ism_uio import Controller
+from cosim.controllers.kinds import build_controller, describe
 from cosim.sim.loop import OUTPUT_NAMES, Monitor, fly
 from cosim.infra.errors import ScenarioError
 from cosim.infra.outcomes import Outcome, RunStatus
@@ -70,7 +70,10 @@ def design_key(scenario):
     Runs with equal keys fly the same design, so a campaign builds each key's design once.
     """
     path = scenario.artifact_path()
-    return ("artifact", str(path)) if path is not None else ("gains", scenario.controller.gains)
+    if path is not None:
+        return ("artifact", str(path))
+    weights = scenario.allocation_weights
+    return ("gains", scenario.design_gains) if weights is None else ("gains", scenario.design_gains, weights)
 
 
 def load_design(scenario):
@@ -94,22 +97,30 @@ def load_design(scenario):
         return load_artifact(path), as_json, str(path)
     from cosim.design import build_design
 
-    design = build_design(scenario.controller.gains)
+    gains, weights = scenario.design_gains, scenario.allocation_weights
+    if weights is None:
+        design = build_design(gains)
+        source = f"build_design({gains!r})"
+    else:
+        design = build_design(gains, allocation_weights=weights)
+        source = f"build_design({gains!r}, allocation_weights={list(weights)!r})"
     data = design.data if hasattr(design, "data") else dict(design)
-    return data, design.to_dict(), f"build_design({scenario.controller.gains!r})"
+    return data, design.to_dict(), source
 
 
 def controller_mode(scenario):
-    """"adaptive" for adaptive_rho, "linear" for rho = 0, else "fixed"."""
-    if scenario.controller.adaptive_rho:
+    """The paper's law's mode: "adaptive" for adaptive_rho, "linear" for rho = 0, else "fixed";
+    None for the other controller kinds."""
+    c = scenario.controller
+    if c.kind != "ism_uio":
+        return None
+    if c.adaptive_rho:
         return "adaptive"
-    return "linear" if scenario.controller.rho == 0.0 else "fixed"
+    return "linear" if c.rho == 0.0 else "fixed"
 
 
 def _controller(design, trim, scenario):
-    return Controller.from_design(design, trim, scenario.timing.controller_rate_hz,
-                                  rho=scenario.controller.rho, delta=scenario.controller.delta,
-                                  mode=controller_mode(scenario))
+    return build_controller(scenario.controller, design, trim, scenario.timing.controller_rate_hz)
 
 
 def _jsbsim_plant(scenario):
@@ -186,6 +197,8 @@ def _twin_columns(table, flight, prefix):
     m = min(n, len(src))
     for name in TWIN_SIGNALS:
         col = f"plant.{name}" if name != "sigma" else "ctrl.sigma"
+        if col not in src:                 # a controller without a switching function
+            continue
         values = np.full(n, np.nan)
         values[:m] = src[col].to_numpy()[:m]
         table[f"{prefix}.{name}"] = values
@@ -325,7 +338,7 @@ class _Airframe:
 
     flight: object
     trim: object
-    controller: Controller
+    controller: object             # cosim.controllers.protocol.Controller
     linear_plant: LinearPlant
     linear_faults: object
     surface_limits: dict
@@ -439,9 +452,7 @@ def fly_scenario(scenario, progress=None, design=None, twins=None):
         trim=airframe.trim, trim_twin=trim_twin, twin_reused=cached is not None,
         design=design_json, design_source=design_source, airframe_info=airframe.airframe_info,
         linear_info=linear_info, surface_limits=airframe.surface_limits, monitor=monitor,
-        controller={"mode": controller_mode(scenario), "rho": controller.rho, "delta": controller.delta,
-                    "rate_hz": shared.ctrl_rate,
-                    "discretization": "exact zero-order hold on measurements and reference (expm)"})
+        controller=describe(controller, scenario.controller))
 
 
 def _limits_dict(lim):

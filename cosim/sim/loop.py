@@ -30,15 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.config.names import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES
-from cosim.infra.errors import PlantFailure
+from cosim.config.names import CMD_NAMES, LINEAR_NAMES
+from cosim.controllers.protocol import MEASURED_SIGNALS
+from cosim.infra.errors import ControllerFailure, PlantFailure
 from cosim.infra.units import RAD_PER_DEG
 from cosim.plants.interface import OUTPUT_NAMES
 from cosim.sim.record import Recorder
 from cosim.infra.outcomes import RunStatus
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
-_MEAS_IDX = np.array([_OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]])
 _POS = slice(_OUT["elevator_rad"], _OUT["epr"] + 1)          # [elevator, stabilizer, epr]
 _SURF = slice(_OUT["elevator_rad"], _OUT["stabilizer_rad"] + 1)
 _I_Q, _I_VTAS, _I_THETA = _OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]
@@ -160,38 +160,52 @@ class _FaultTee:
 class _RowLayout:
     """The recorder's columns and the one staging row a tick's producers write straight into.
 
-    The controller's result vector ``[x_next, u, sigma, x_hat, v_l]`` is a view of the row starting
-    ``lead`` entries before the row proper (z and the sigma integral of x_next are not kept; its x_r
-    is the next row's ctrl.x_r), and the plant outputs are read into it, so a tick records with one
-    row copy. Columns known without the flight (time, reference, a fixed rho), or equal to recorded
-    ones (ctrl.x_r from next.x_r; noise-free meas.*, fault-free cmd.*), are not recorded: they go
-    straight into the table (:func:`_flight_table`'s ``derived`` and ``alias``).
+    A zero-copy controller's result vector (the paper's law: ``[x_next, u, sigma, x_hat, v_l]``)
+    is a view of the row starting ``lead`` entries before the row proper, laid out by its
+    ``record_groups``; any other controller's step result ``[commands, *diagnostics]`` is copied
+    into the ``ctrl`` group. The plant outputs are read into the row, so a tick records with one
+    row copy. Columns known without the flight (time, reference), or equal to recorded ones
+    (noise-free meas.*, fault-free cmd.*), are not recorded: they go straight into the table
+    (:func:`_flight_table`'s ``derived`` and ``alias``).
     """
 
-    def __init__(self, n_ticks, controller, noisy, faulted):
-        n, l = controller.n, controller.l
-        self.lead = lead = n + l
+    def __init__(self, n_ticks, controller, measured, noisy, faulted):
+        zero_copy = hasattr(controller, "record_groups")
+        self.lead = lead = controller.lead if zero_copy else 0
         rec = self.rec = Recorder(n_ticks)
-        self.c_next = rec.group("next", ["x_r", "eps"], internal=True)
-        sig_names = ["sigma"] if l == 1 else [f"sigma{i}" for i in range(l)]
-        c_ctrl_u = rec.group("ctrl", list(CMD_NAMES))
-        rec.group("ctrl", sig_names)
-        self.c_xhat = rec.group("obs_d", [f"x{i}" for i in range(n)], internal=True)
-        rec.group("v_l", [f"v{i}" for i in range(l)], internal=True)
+        ctrl_names = list(CMD_NAMES)
+        if zero_copy:
+            first = None
+            for prefix, names, internal in controller.record_groups:
+                group = rec.group(prefix, list(names), internal=internal)
+                first = group if first is None else first
+                if prefix == "ctrl" and not internal and tuple(names) != CMD_NAMES:
+                    ctrl_names += list(names)
+            # The result starts ``lead`` entries before its first group's column (buffer index
+            # lead + column): buffer[first.start : first.start + result_size].
+            c_result = slice(first.start, first.start + controller.result_size)
+        else:
+            diag = list(controller.diagnostic_names)
+            c_result = rec.group("ctrl", list(CMD_NAMES) + diag)
+            ctrl_names += diag
+        first_cmd = rec.columns.index(f"ctrl.{CMD_NAMES[0]}")
+        c_ctrl_u = slice(first_cmd, first_cmd + len(CMD_NAMES))
         self.c_plant = rec.group("plant", OUTPUT_NAMES)
-        c_meas = rec.group("meas", MEAS_NAMES) if noisy else None
+        c_meas = rec.group("meas", measured) if noisy else None
         c_cmd = rec.group("cmd", CMD_NAMES) if faulted else None
-        c_rho = rec.group("ctrl", ["rho"]).start if controller.mode == "adaptive" else None
+        attrs = tuple(getattr(controller, "recorded_attributes", ()))
+        c_attrs = rec.group("ctrl", list(attrs)) if attrs else None
         c_fault = rec.group("fault", ["active"], boolean=True).start
         self.data = rec.allocate()
         self.buf, self.row = rec.staging_row(lead)
+        derived_ctrl = [name for name in getattr(controller, "derived_ctrl_names", ())]
         self.columns = (["time_s", "ref.fpa_rad"] + [f"plant.{s}" for s in OUTPUT_NAMES]
-                        + [f"meas.{s}" for s in MEAS_NAMES] + [f"cmd.{s}" for s in CMD_NAMES]
-                        + [f"ctrl.{s}" for s in list(CMD_NAMES) + sig_names]
-                        + ["ctrl.x_r", "ctrl.rho", "fault.active"])
+                        + [f"meas.{s}" for s in measured] + [f"cmd.{s}" for s in CMD_NAMES]
+                        + [f"ctrl.{s}" for s in ctrl_names] + derived_ctrl + [f"ctrl.{a}" for a in attrs]
+                        + ["fault.active"])
         self.alias = {}
         if not noisy:
-            self.alias.update({f"meas.{s}": f"plant.{s}" for s in MEAS_NAMES})
+            self.alias.update({f"meas.{s}": f"plant.{s}" for s in measured})
         if not faulted:
             self.alias.update({f"cmd.{s}": f"ctrl.{s}" for s in CMD_NAMES})
         # Views of the row, made once: where each producer writes.
@@ -199,31 +213,76 @@ class _RowLayout:
         self.meas = self._view(c_meas) if noisy else None
         self.cmd = self._view(c_cmd) if faulted else None
         self.u_ctrl = self._view(c_ctrl_u)
-        self.result = self.buf[:controller.result_size]
-        self.i_rho = None if c_rho is None else lead + c_rho
+        self.result = self.buf[c_result.start:c_result.stop] if zero_copy else self._view(c_result)
+        self.attrs = tuple((a, lead + c_attrs.start + i) for i, a in enumerate(attrs))
         self.i_fault = lead + c_fault
 
     def _view(self, group):
         return self.buf[self.lead + group.start:self.lead + group.stop]
 
 
-def _sensor(noise):
-    """The measurement function: ``y(out)`` = [q, V_tas, theta] of the outputs ``out``, plus the
-    seeded Gaussian noise (one draw of 3 per call) when ``noise`` is enabled."""
-    if noise is None or not noise.enabled:
+def _sensor(noise, measured):
+    """The measurement function: ``y(out)`` = the ``measured`` outputs of ``out`` plus the seeded
+    Gaussian noise (one draw per measured signal per call, in ``measured`` order), or None when
+    noise is off. A signal read without noise (standard deviation 0) still takes its draw, so the
+    draws of one signal do not depend on which others are noisy."""
+    if noise is None or not noise.enabled or not measured:
         return None
     rng = np.random.default_rng(noise.seed)
-    noise_std = np.array([noise.q_rad_s, noise.vtas_mps, noise.theta_rad])
-    normal = rng.standard_normal
+    idx = np.array([_OUT[name] for name in measured])
+    noise_std = np.array([float(getattr(noise, name, 0.0)) for name in measured])
+    normal, k = rng.standard_normal, len(measured)
 
     def measure(out):
-        return out[_MEAS_IDX] + noise_std * normal(3)
+        return out[idx] + noise_std * normal(k)
 
     return measure
 
 
+def _reader(input_names, measured, vtas_ref_mps):
+    """``read(vals, y, ref) -> inputs``: the controller's input signals (``input_names`` order) from
+    the plant outputs ``vals`` (a list, OUTPUT_NAMES order), the measurement ``y`` (the measured
+    signals, noisy, or None: then read from ``vals``) and the FPA reference ``ref`` (rad)."""
+    pos = {name: i for i, name in enumerate(measured)}
+    out = _OUT
+    i_fpa, i_vtas = out["fpa_rad"], out["vtas_mps"]
+    m_fpa, m_vtas = pos.get("fpa_rad"), pos.get("vtas_mps")
+
+    def getter(name):
+        if name in pos:
+            i, j = pos[name], out[name]
+            return lambda vals, y, ref: vals[j] if y is None else y[i]
+        if name == "fpa_ref_rad":
+            return lambda vals, y, ref: ref
+        if name == "vtas_ref_mps":
+            return lambda vals, y, ref: vtas_ref_mps
+        if name == "fpa_error_rad":
+            return lambda vals, y, ref: ref - (vals[i_fpa] if y is None or m_fpa is None else y[m_fpa])
+        if name == "vtas_error_mps":
+            return lambda vals, y, ref: vtas_ref_mps - (vals[i_vtas] if y is None or m_vtas is None else y[m_vtas])
+        raise ValueError(f"unknown controller input signal {name!r}")
+
+    getters = [getter(name) for name in input_names]
+
+    def read(vals, y, ref):
+        return [g(vals, y, ref) for g in getters]
+
+    return read
+
+
+def measured_signals(controller):
+    """The measured signals a controller reads (its inputs that are plant outputs, in its order),
+    plus those its tracking errors are made of."""
+    names = list(controller.input_names)
+    wanted = [n for n in names if n in MEASURED_SIGNALS]
+    for error, signal in (("fpa_error_rad", "fpa_rad"), ("vtas_error_mps", "vtas_mps")):
+        if error in names and signal not in wanted:
+            wanted.append(signal)
+    return tuple(wanted)
+
+
 def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=None, lockstep=None,
-        noise=None, monitor=Monitor(), progress=None):
+        noise=None, monitor=Monitor(), progress=None, vtas_ref_mps=None):
     """Fly one closed-loop run from the plant's trimmed state.
 
     Parameters
@@ -231,13 +290,14 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     plant : cosim.plants.protocol.Plant
         Trimmed plant (JSBSim or linear), at t = 0.
     controller : cosim.controllers.protocol.Controller
-        Sampled at ``controller_rate_hz``; the flight runs in a context of its own
-        (``controller.new_context``), so the controller may fly other flights before or after.
+        Sampled at ``controller_rate_hz``, speaking absolute values; the flight runs in a context of
+        its own (``controller.new_context``), closed when the flight ends whatever happened, so the
+        controller may fly other flights before or after.
     reference_rad : ndarray (n_ticks,)
         Absolute FPA reference per controller tick (rad); the run has ``n_ticks - 1`` controller
         periods and records ``n_ticks`` rows, at t = 0 .. duration.
     trim : TrimPoint
-        The plant's trim (for deviations in the recorded observer error).
+        The plant's trim (for the controller's derived columns, e.g. the observer error).
     faults : cosim.sim.faults.FaultHooks, optional
         Applied between controller and plant each tick; its ``apply(t_s, u_cmd, positions, plant,
         out)`` writes the commands to send into ``out`` (a view of the tick's row).
@@ -245,11 +305,14 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
         Linear model driven with the airframe's positions of every frame, computed after the flight
         (recorded as ``linear.*``).
     noise : cosim.config.scenario.NoiseSpec, optional
-        Seeded Gaussian sensor noise on q, V_tas, theta.
+        Seeded Gaussian sensor noise on the measured signals the controller reads.
     monitor : Monitor
         Stop conditions (its :meth:`Monitor.compile`\\ d check is asked every tick).
     progress : callable, optional
         Called with the number of controller ticks done, every few hundred ticks.
+    vtas_ref_mps : float, optional
+        The airspeed reference (m/s, absolute) of the ``vtas_ref_mps`` and ``vtas_error_mps``
+        signals; default: the trim airspeed.
 
     Returns
     -------
@@ -259,45 +322,113 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     if rem or ratio < 1:
         raise ValueError(f"controller rate {controller_rate_hz} Hz must divide plant rate {plant.rate_hz} Hz")
     n_ticks = len(reference_rad)
-    sensor = _sensor(noise)
-    lay = _RowLayout(n_ticks, controller, noisy=sensor is not None, faulted=faults is not None)
+    measured = measured_signals(controller)
+    sensor = _sensor(noise, measured)
+    lay = _RowLayout(n_ticks, controller, measured, noisy=sensor is not None, faulted=faults is not None)
     # The lock-step model is driven open loop by the airframe's positions, so it is computed after
     # the flight from the positions of every frame (at ratio 1 those are the recorded plant.* ones).
     frame_pos = np.empty(((n_ticks - 1) * ratio + 1, 3)) if lockstep is not None and ratio > 1 else None
     tee = None if lockstep is None else _FaultTee(plant)
+    vtas_ref = float(trim.vtas_mps if vtas_ref_mps is None else vtas_ref_mps)
+    ref = np.asarray(reference_rad, dtype=float).tolist()     # Python floats: cheaper per tick
 
     plant.outputs(lay.out)                        # the first measurement sets the initial state
-    y = lay.out[_MEAS_IDX] if sensor is None else sensor(lay.out)
-    context = controller.new_context(controller.initial_state(y), result=lay.result)
-    x_r0 = float(context.state[controller.state_names.index("x_r")])
-    ref = np.asarray(reference_rad, dtype=float).tolist()     # Python floats: cheaper per tick
-    status, reason, rows = _tick_loop(plant, controller.stepper(context), context, lay, ref, ratio, y,
-                                      faults=faults, fault_target=plant if tee is None else tee,
-                                      sensor=sensor, check=monitor.compile(), frame_pos=frame_pos,
-                                      progress=progress)
+    y = None if sensor is None else sensor(lay.out)
+    read = _reader(controller.input_names, measured, vtas_ref)
+    inputs0 = read(lay.out.tolist(), None if y is None else y.tolist(), ref[0])
+    zero_copy = hasattr(controller, "record_groups")
+    context = None
+    try:
+        context = (controller.flight_context(inputs0, result=lay.result) if zero_copy
+                   else controller.new_context(inputs0))
+        control = _control(controller, context, lay, read, zero_copy, sensor, y, ratio / plant.rate_hz)
+        status, reason, rows = _tick_loop(plant, control, context, lay, ref, ratio, faults=faults,
+                                          fault_target=plant if tee is None else tee, check=monitor.compile(),
+                                          frame_pos=frame_pos, progress=progress)
+    except ControllerFailure as exc:            # the controller could not start its flight
+        status, reason, rows = RunStatus.FAILED, f"controller failure at t = 0.000 s: {exc}", 0
+    finally:
+        close = getattr(context, "close", None)
+        if close is not None:
+            close()
     if progress is not None:
         progress(n_ticks)
     lay.rec.n = rows
-    derived = _derived_columns(lay, rows, ratio, plant.rate_hz, reference_rad, x_r0, controller)
+    derived = _derived_columns(rows, ratio, plant.rate_hz, reference_rad)
     extra_names, extra = (), None
     if lockstep is not None:
         positions = lay.data[:rows - 1, lay.c_plant][:, _POS] if frame_pos is None else frame_pos[:(rows - 1) * ratio]
         extra_names = [f"linear.{name}" for name in LINEAR_NAMES]
         extra = lockstep.replay(positions, tee.changes)[::ratio][:rows, _LIN]
-    table = _flight_table(lay.rec, lay.columns, derived, lay.alias, lay.c_xhat, controller, trim,
-                          extra_names, extra)
+    table = _flight_table(lay.rec, lay.columns, derived, lay.alias, controller, context, trim, extra_names, extra)
     stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
     return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
 
 
-def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_target, sensor, check,
-               frame_pos, progress):
+def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s):
+    """The controller's part of a tick as one function ``control(vals, out, j, ref) -> commands``
+    (absolute, a sequence of 3 floats): measure (noise drawn here, tick 0's draw is ``y0``), record
+    the measurement, step the controller, record its result.
+
+    The paper's law takes the zero-copy path (its result is a view of the row; its stepper is
+    called with the measurements as floats). Any other controller's ``step`` result is checked
+    for length and copied into the row; a result of the wrong shape is a ControllerFailure.
+    """
+    meas, result, attrs, buf = lay.meas, lay.result, lay.attrs, lay.buf
+    pending = [y0]                                  # tick 0's measurement, drawn before the flight
+
+    def measure(out):
+        if pending:
+            return pending.pop()
+        return sensor(out)
+
+    if zero_copy:
+        step = controller.stepper(context)
+        if sensor is None and tuple(controller.input_names) == ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad"):
+            def control(vals, out, j, ref):
+                u = step(vals[_I_Q], vals[_I_VTAS], vals[_I_THETA], ref)
+                for name, i in attrs:
+                    buf[i] = getattr(context, name)
+                return u
+        else:
+            def control(vals, out, j, ref):
+                y = None
+                if sensor is not None:
+                    y = measure(out)
+                    meas[:] = y
+                    y = y.tolist()
+                u = step(*read(vals, y, ref))
+                for name, i in attrs:
+                    buf[i] = getattr(context, name)
+                return u
+        return control
+
+    width = len(result)
+    ctx_step = context.step
+
+    def control(vals, out, j, ref):
+        y = None
+        if sensor is not None:
+            y = measure(out)
+            meas[:] = y
+            y = y.tolist()
+        res = ctx_step(j * period_s, read(vals, y, ref))
+        try:
+            result[:] = res
+        except (ValueError, TypeError) as exc:
+            raise ControllerFailure(f"the controller's step returned {len(res) if hasattr(res, '__len__') else res!r} "
+                                    f"values, not {width} (3 commands and {width - 3} diagnostics): {exc}") from None
+        return res[0], res[1], res[2]
+
+    return control
+
+
+def _tick_loop(plant, control, context, lay, ref, ratio, *, faults, fault_target, check, frame_pos, progress):
     """Run the ticks (the order of the module docstring), recording one row per tick into ``lay``.
 
     Every name the tick reads is bound to a local once (this runs ~10^4-10^5 times a flight).
-    ``y`` is tick 0's measurement (drawn once, before: it also set the initial state). A plant
-    failure (:class:`PlantFailure`) ends the flight as "failed"; any other exception is a bug and
-    propagates.
+    A plant failure (:class:`PlantFailure`) or a controller failure (:class:`ControllerFailure`)
+    ends the flight as "failed"; any other exception is a bug and propagates.
 
     Returns
     -------
@@ -305,11 +436,10 @@ def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_t
     """
     out, buf, data, row = lay.out, lay.buf, lay.data, lay.row
     surf, pos = out[_SURF], out[_POS]                    # views, made once
-    meas, cmd, u_ctrl, i_rho, i_fault = lay.meas, lay.cmd, lay.u_ctrl, lay.i_rho, lay.i_fault
+    cmd, u_ctrl, i_fault = lay.cmd, lay.u_ctrl, lay.i_fault
     read_outputs, set_inputs, step, outputs = plant.read_outputs, plant.set_inputs, plant.step, plant.outputs
     apply = None if faults is None else faults.apply
     tee = fault_target if isinstance(fault_target, _FaultTee) else None
-    i_q, i_vtas, i_theta = _I_Q, _I_VTAS, _I_THETA
     rate_hz = plant.rate_hz
     last = len(ref) - 1
     buf[i_fault] = was_active = False                   # fault.active: written when it changes
@@ -319,16 +449,7 @@ def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_t
         for j in range(len(ref)):
             if j:
                 vals = read_outputs(out)
-            if sensor is None:
-                u = step_ctrl(vals[i_q], vals[i_vtas], vals[i_theta], ref[j])
-            else:
-                if j:
-                    y = sensor(out)
-                meas[:] = y
-                y0, y1, y2 = y.tolist()
-                u = step_ctrl(y0, y1, y2, ref[j])
-            if i_rho is not None:
-                buf[i_rho] = context.rho
+            u = control(vals, out, j, ref[j])
             if apply is not None:
                 if tee is not None:
                     tee.frame = k
@@ -359,34 +480,26 @@ def _tick_loop(plant, step_ctrl, context, lay, ref, ratio, y, *, faults, fault_t
                 progress(j + 1)
     except PlantFailure as exc:
         return RunStatus.FAILED, f"plant failure at t = {k / rate_hz:.3f} s: {exc}", rows
+    except ControllerFailure as exc:
+        return RunStatus.FAILED, f"controller failure at t = {k / rate_hz:.3f} s: {exc}", rows
     return RunStatus.OK, "", rows
 
 
-def _derived_columns(lay, rows, ratio, rate_hz, reference_rad, x_r0, controller):
-    """The table columns known without recording them: time, reference, ctrl.x_r, a fixed rho."""
-    derived = {"time_s": np.arange(rows) * ratio / rate_hz,      # exactly k / rate, k = j * ratio
-               "ref.fpa_rad": np.asarray(reference_rad[:rows], dtype=float)}
-    x_r = np.empty(rows)                          # x_r at the start of each tick: the state the
-    if rows:                                      # tick before advanced it to
-        x_r[0] = x_r0
-        x_r[1:] = lay.data[:rows - 1, lay.c_next.start]
-    derived["ctrl.x_r"] = x_r
-    if controller.mode != "adaptive":
-        derived["ctrl.rho"] = controller.rho
-    return derived
+def _derived_columns(rows, ratio, rate_hz, reference_rad):
+    """The table columns known without recording them: time and reference."""
+    return {"time_s": np.arange(rows) * ratio / rate_hz,      # exactly k / rate, k = j * ratio
+            "ref.fpa_rad": np.asarray(reference_rad[:rows], dtype=float)}
 
 
-def _flight_table(rec, columns, derived, alias, c_xhat, controller, trim, extra_names=(), extra=None):
-    """The recorded rows, ``extra`` columns, observer estimates in physical units (absolute) and the
-    estimation error, as one DataFrame built once from one float array (plus the boolean columns).
+def _flight_table(rec, columns, derived, alias, controller, context, trim, extra_names=(), extra=None):
+    """The recorded rows, ``extra`` columns and the controller's derived columns as one DataFrame
+    built once from one float array (plus the boolean columns).
 
-    Column order: ``columns``, then ``extra_names`` (the columns of ``extra``, an array with a row
-    per recorded row), then ``obs.<state>``, ``obs.err.<state>`` per state, then ``obs.error_norm``.
-    A column of ``columns`` is ``derived[name]`` (an array over the rows, or a constant), else the
-    recorder's column ``alias.get(name, name)``. ``c_xhat`` is the slice of the recorded
-    design-coordinate estimate. ``obs.error_norm`` is ||T_x x - x_hat|| in design coordinates (the norm the paper's
-    observer error analysis uses, Figure 1); ``obs.err.<state>`` are the physical components
-    x - x_hat.
+    Column order: ``columns`` (the controller's derived ``ctrl.*`` among them), then
+    ``extra_names`` (the columns of ``extra``, an array with a row per recorded row), then the
+    controller's other derived columns (the paper's law: ``obs.*``). A column of ``columns`` is
+    ``derived[name]`` (an array over the rows, or a constant), else the recorder's column
+    ``alias.get(name, name)``.
     """
     import pandas as pd
 
@@ -397,24 +510,14 @@ def _flight_table(rec, columns, derived, alias, c_xhat, controller, trim, extra_
     def column(name):
         return derived[name] if name in derived else data[:, col[alias.get(name, name)]]
 
-    xhat_d = np.ascontiguousarray(data[:, c_xhat])
-    T_x = controller.T_x
-    xhat_phys = np.linalg.solve(T_x, xhat_d.T).T
-    x_true = np.column_stack([
-        column("ctrl.x_r"),
-        column("plant.q_rad_s"),
-        column("plant.vtas_mps") - trim.vtas_mps,
-        column("plant.alpha_rad") - trim.alpha_rad,
-        column("plant.theta_rad") - trim.theta_rad,
-    ])
-    trim_abs = np.array([0.0, 0.0, trim.vtas_mps, trim.alpha_rad, trim.theta_rad])
-    err_d = x_true @ T_x.T - xhat_d
+    trailing = {}
+    table_columns = getattr(controller, "table_columns", None)
+    if table_columns is not None:
+        with_ctrl, trailing = table_columns(context, column, trim)
+        derived.update(with_ctrl)
     bools = [c for c in columns if c in rec.bool_columns]
     floats = [c for c in columns if c not in rec.bool_columns]
-    names = floats + list(extra_names)
-    for name in OBS_NAMES:
-        names += [f"obs.{name}", f"obs.err.{name}"]
-    names.append("obs.error_norm")
+    names = floats + list(extra_names) + list(trailing)
     values = np.empty((rows, len(names)))
     # Recorded columns are copied as runs of adjacent recorder columns (a few block copies).
     src = [None if c in derived else col[alias.get(c, c)] for c in floats]
@@ -432,11 +535,9 @@ def _flight_table(rec, columns, derived, alias, c_xhat, controller, trim, extra_
     if len(extra_names):
         values[:, j:j + len(extra_names)] = extra
         j += len(extra_names)
-    m = len(OBS_NAMES)
-    np.add(xhat_phys, trim_abs, out=values[:, j:j + 2 * m:2])             # obs.<state>
-    np.subtract(x_true, xhat_phys, out=values[:, j + 1:j + 2 * m:2])      # obs.err.<state>
-    j += 2 * m
-    values[:, j] = np.sqrt(np.sum(err_d**2, axis=1))
+    for name, value in trailing.items():
+        values[:, j] = value
+        j += 1
     table = pd.DataFrame(values, columns=names, copy=False)
     for name in bools:                        # at their place among the recorded columns
         table.insert(columns.index(name), name, data[:, col[name]] > 0.5)

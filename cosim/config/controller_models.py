@@ -1,0 +1,187 @@
+"""The ``[controller]`` table: one model per controller kind, chosen by ``kind``.
+
+``kind`` defaults to ``"ism_uio"`` (the paper's law), so every scenario written before the other
+kinds existed flies unchanged. The kinds' files (a state-space system, a Python class, an FMU) are
+read and checked by the loader (:mod:`cosim.config.controller_specs`), which knows the scenario's
+folder; what one table can check alone is checked here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
+
+from cosim import PROJECT_ROOT
+from cosim.config.fields import Flag, Number, Table, Text, bounded, fail
+from cosim.infra.errors import ScenarioError, read_json
+
+# Kept in step with cosim.controllers.protocol (a test checks): the configuration layer sits below
+# the controllers and cannot import them.
+SIGNAL_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m",
+                "fpa_ref_rad", "vtas_ref_mps", "fpa_error_rad", "vtas_error_mps")
+COMMAND_NAMES = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
+CONTROLLER_KINDS = ("ism_uio", "statespace", "python", "fmu")
+
+# The paper's worked example (seed paper, Section 4.1): "the modulation gain is chosen as rho = 2".
+PAPER_RHO = 2.0
+# The paper smooths with delta = 0.01 (Section 4.1). With 120 Hz sampling, JSBSim's one-frame input
+# delay and the airframe's actuator lags and rate limits, the smoothed sigma loop needs a wider
+# boundary layer. The default is the shared flight configuration's 0.25, chosen from the recorded
+# sweep campaigns/config_study*.toml by criteria stated before it was read (scenarios/README.md).
+DEFAULT_DELTA = 0.25
+
+Signal = Literal[SIGNAL_NAMES]
+Command = Literal[COMMAND_NAMES]
+Convention = Literal["deviation", "absolute"]
+#: A matrix as TOML writes it: rows of numbers.
+Matrix = list[list[Number]]
+
+
+class IsmUioController(Table):
+    """``kind = "ism_uio"``: the paper's law, its gains and smoothing."""
+    kind: Literal["ism_uio"] = "ism_uio"
+    gains: Literal["paper", "synthesized"] | None = Field(None, description="default 'paper'; not with artifact")
+    rho: bounded("controller.rho") = PAPER_RHO
+    delta: bounded("controller.delta") = DEFAULT_DELTA
+    adaptive_rho: Flag = False
+    artifact: Text | None = Field(None, description="a design artifact (JSON) from `cosim design`")
+    allocation_weights: list[bounded("controller.allocation_weights")] | None = Field(
+        None, min_length=2, max_length=2,
+        description="[w_elevator, w_stabilizer]: the fixed allocation on the input-weighted B (u = W^1/2 u~)")
+
+    @field_validator("artifact")
+    @classmethod
+    def _readable_artifact(cls, artifact):
+        path = Path(artifact) if Path(artifact).is_absolute() else PROJECT_ROOT / artifact
+        check_artifact(path)
+        return artifact
+
+    @model_validator(mode="after")
+    def _exclusive(self):
+        if self.artifact is not None and "gains" in self.model_fields_set:
+            fail("give either gains or artifact (the artifact carries its gains)", "gains")
+        if self.artifact is not None and self.allocation_weights is not None:
+            fail("give the weights to `cosim design --allocation-weights`; the artifact carries them",
+                 "allocation_weights")
+        if self.adaptive_rho and "rho" in self.model_fields_set:
+            fail("not used with adaptive_rho = true (the gain comes from (47), (50))", "rho")
+        return self
+
+
+class _External(Table):
+    """What the kinds other than the paper's law share."""
+    signals: Convention = Field("deviation", description="inputs and commands as deviations from trim, or absolute")
+
+
+class StateSpaceController(_External):
+    """``kind = "statespace"``: a linear system, inline matrices, a file or a Python function."""
+    kind: Literal["statespace"]
+    inputs: list[Signal] | None = Field(None, description="signal names, in the order of B's columns")
+    outputs: list[Command] | None = Field(None, description="command names, in the order of C's rows")
+    system: Text | None = Field(None, description="'file.toml', 'file.npz' (relative to the scenario) "
+                                                  "or 'module:function' returning a control system")
+    time: Literal["continuous", "discrete"] | None = Field(None, description="default 'continuous'")
+    dt_s: Number | None = Field(None, gt=0.0, description="sampling period of a discrete system given inline")
+    A: Matrix | None = None
+    B: Matrix | None = None
+    C: Matrix | None = None
+    D: Matrix | None = None
+    x0: list[Number] | None = Field(None, description="initial state (default zero)")
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        inline = [k for k in "ABCD" if getattr(self, k) is not None]
+        if self.system is not None and inline:
+            fail("give either system or the matrices, not both", inline[0])
+        if self.system is None:
+            if self.D is None:
+                fail("give system, or at least D (and A, B, C for a dynamic controller)", "D")
+            for key in ("inputs", "outputs"):
+                if getattr(self, key) is None:
+                    fail("required with inline matrices: the signal names, in order", key)
+            if self.dt_s is not None and self.time != "discrete":
+                fail("only for time = 'discrete'", "dt_s")
+        elif self.dt_s is not None:
+            fail("a system file or function carries its own dt", "dt_s")
+        for key in ("inputs", "outputs"):
+            names = getattr(self, key)
+            if names is not None and len(set(names)) != len(names):
+                fail("names a signal twice", key)
+        if self.outputs is not None and sorted(self.outputs) != sorted(COMMAND_NAMES):
+            fail(f"must name each command once: {', '.join(COMMAND_NAMES)}", "outputs")
+        return self
+
+
+class PythonController(_External):
+    """``kind = "python"``: a class implementing the Controller protocol."""
+    kind: Literal["python"]
+    class_: Text = Field(alias="class", description="'module:Class' (the scenario's folder is on the path)")
+    options: dict[str, Any] = Field(default_factory=dict, description="keyword arguments of the constructor")
+
+    model_config = Table.model_config | {"populate_by_name": True}
+
+
+class FmuController(_External):
+    """``kind = "fmu"``: an FMI 2.0 or 3.0 co-simulation FMU, stepped once per controller period."""
+    kind: Literal["fmu"]
+    fmu: Text = Field(description="the .fmu file, relative to the scenario")
+    inputs: dict[str, Signal | list[Signal]] = Field(description="FMU input variable = a signal, or a list for an array")
+    outputs: dict[Command, Text] = Field(description="command = FMU output variable, 'name' or 'name[i]' (0-based)")
+    parameters: dict[str, Any] = Field(default_factory=dict, description="FMU parameters by name; arrays as nested lists")
+
+    @model_validator(mode="after")
+    def _all_commands(self):
+        if not self.inputs:
+            fail("map at least one FMU input variable to a signal", "inputs")
+        missing = [c for c in COMMAND_NAMES if c not in self.outputs]
+        if missing:
+            fail(f"map every command to an FMU output; missing: {', '.join(missing)}", "outputs")
+        return self
+
+
+def _kind(value):
+    if isinstance(value, dict):
+        kind = value.get("kind", "ism_uio")
+        return kind if kind in CONTROLLER_KINDS else None
+    return getattr(value, "kind", None)
+
+
+#: The ``[controller]`` table, chosen by its ``kind`` (default "ism_uio").
+Controller = Annotated[Union[Annotated[IsmUioController, Tag("ism_uio")],
+                             Annotated[StateSpaceController, Tag("statespace")],
+                             Annotated[PythonController, Tag("python")],
+                             Annotated[FmuController, Tag("fmu")]],
+                       Discriminator(_kind, custom_error_type="union_kind",
+                                     custom_error_message=f"kind must be one of {', '.join(CONTROLLER_KINDS)}",
+                                     custom_error_context={"expected": ", ".join(CONTROLLER_KINDS)})]
+
+
+#: What Controller.from_design reads from an artifact: matrices, and the autothrottle gains.
+_ARTIFACT_MATRICES = ("A", "C", "A0", "L", "H", "F", "G", "L_r", "B2")
+
+
+def check_artifact(path):
+    """The design artifact must be a readable JSON object with the matrices the controller reads."""
+    if not path.exists():
+        fail(f"no such design artifact {path}")
+    try:
+        data = read_json(path, ScenarioError)
+    except ScenarioError as exc:
+        fail(f"design artifact {path}: {exc.reason}")
+    if not isinstance(data, dict):
+        fail(f"design artifact {path}: not a JSON object")
+    for key in _ARTIFACT_MATRICES:
+        if key not in data:
+            fail(f"design artifact {path}: no {key!r} matrix")
+        try:
+            matrix = np.array(data[key], dtype=float)
+        except (TypeError, ValueError):
+            fail(f"design artifact {path}: {key!r} is not a numeric matrix")
+        if matrix.ndim not in (1, 2) or not np.isfinite(matrix).all():
+            fail(f"design artifact {path}: {key!r} is not a finite matrix")
+    gains = data.get("autothrottle")
+    if not (isinstance(gains, dict) and all(isinstance(gains.get(k), (int, float)) for k in ("Kp", "Ki"))):
+        fail(f"design artifact {path}: no autothrottle Kp and Ki")

@@ -1,0 +1,367 @@
+"""The parsed ``[controller]`` table, one frozen spec per kind, with its files read and checked.
+
+A spec holds values only (numbers, names, paths), so a scenario pickles to a campaign's workers and
+hashes with what it flies: a state-space file's matrices and an FMU's SHA-256 are part of the
+scenario's hash. Everything a kind refers to (a system file or function, a class, an FMU) is loaded
+and checked here, before anything flies; a problem is a :class:`ScenarioError` naming the key.
+"""
+
+import contextlib
+import hashlib
+import importlib
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cosim.config.controller_models import COMMAND_NAMES, SIGNAL_NAMES
+from cosim.infra.errors import ScenarioError, read_toml
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The paper's law: which gains and smoothing. ``gains`` is None exactly when a design
+    ``artifact`` is given."""
+    gains: str | None = "paper"
+    rho: float = 2.0
+    delta: float = 0.25
+    adaptive_rho: bool = False
+    artifact: str | None = None
+    allocation_weights: tuple | None = None
+    kind: str = "ism_uio"
+
+
+@dataclass(frozen=True)
+class StateSpaceSpec:
+    """A linear controller ``x' = A x + B u, y = C x + D u`` (or ``x[k+1] = ...``), u the input
+    signals in ``inputs`` order, y the commands in ``outputs`` order. ``dt_s`` is None for continuous
+    time. ``nonlinear`` names a ``module:function`` returning a python-control NonlinearIOSystem,
+    rebuilt where it flies (its matrices are then empty)."""
+    signals: str
+    inputs: tuple
+    outputs: tuple
+    A: tuple
+    B: tuple
+    C: tuple
+    D: tuple
+    dt_s: float | None
+    x0: tuple
+    system: str | None = None
+    nonlinear: str | None = None
+    source_dir: str = ""
+    kind: str = "statespace"
+
+
+@dataclass(frozen=True)
+class PythonSpec:
+    """A user's class implementing the Controller protocol: ``module:Class``, constructed as
+    ``Class(rate_hz=..., **options)`` once per run (the scenario's folder on the import path)."""
+    signals: str
+    class_ref: str
+    options: dict = field(default_factory=dict)
+    source_dir: str = ""
+    kind: str = "python"
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """An FMI co-simulation FMU: its file (absolute), SHA-256, and the variable mappings."""
+    signals: str
+    fmu: str
+    sha256: str
+    inputs: tuple                 # ((variable, signal | (signals...)), ...)
+    outputs: tuple                # ((command, "var" | "var[i]"), ...)
+    parameters: tuple             # ((variable, value), ...)
+    kind: str = "fmu"
+
+    def input_map(self):
+        return {var: (list(sig) if isinstance(sig, tuple) else sig) for var, sig in self.inputs}
+
+    def output_map(self):
+        return dict(self.outputs)
+
+    def parameter_map(self):
+        return {var: _lists(value) for var, value in self.parameters}
+
+
+def _tuples(value):
+    return tuple(_tuples(v) for v in value) if isinstance(value, (list, tuple)) else value
+
+
+def _lists(value):
+    return [_lists(v) for v in value] if isinstance(value, tuple) else value
+
+
+def build_spec(table, source, rate_hz):
+    """The spec of a validated ``[controller]`` table (``source``: the scenario file)."""
+    if table.kind == "ism_uio":
+        weights = None if table.allocation_weights is None else tuple(float(w) for w in table.allocation_weights)
+        return ControllerSpec(gains=None if table.artifact is not None else (table.gains or "paper"),
+                              rho=table.rho, delta=table.delta, adaptive_rho=table.adaptive_rho,
+                              artifact=table.artifact, allocation_weights=weights)
+    folder = Path(source).resolve().parent if source else Path.cwd()
+    if table.kind == "statespace":
+        return _statespace(table, source, folder, rate_hz)
+    if table.kind == "python":
+        spec = PythonSpec(signals=table.signals, class_ref=table.class_, options=dict(table.options),
+                          source_dir=str(folder))
+        check_python_class(spec, source, rate_hz)
+        return spec
+    return _fmu(table, source, folder, rate_hz)
+
+
+# ----------------------------------------------------------------------------------------------
+# statespace
+
+
+def _statespace(table, source, folder, rate_hz):
+    period = 1.0 / rate_hz
+    nonlinear = None
+    inputs, outputs = table.inputs, table.outputs
+    if table.system is None:
+        mats = {k: getattr(table, k) for k in "ABCD"}
+        time = table.time or "continuous"
+        dt = table.dt_s if time == "discrete" else None
+        if time == "discrete" and dt is None:
+            dt = period
+        origin = "controller"
+    elif ":" in table.system and not table.system.endswith((".toml", ".npz")):
+        mats, dt, nonlinear, f_in, f_out = _system_function(table.system, source, folder)
+        inputs, outputs = _names_from(inputs, outputs, f_in, f_out, source, "controller.system")
+        origin = "controller.system"
+    else:
+        mats, dt, f_in, f_out = _system_file(folder / table.system, source)
+        inputs, outputs = _names_from(inputs, outputs, f_in, f_out, source, "controller.system")
+        origin = "controller.system"
+        if table.time is not None and (table.time == "discrete") != (dt is not None):
+            raise ScenarioError(source, "controller.time", f"is {table.time!r} but {table.system} is "
+                                f"{'discrete' if dt is not None else 'continuous'}")
+    m = len(inputs)
+    if nonlinear is None:
+        arrays = _check_shapes(mats, m, source, origin)
+        nx = arrays["A"].shape[0]
+    else:
+        arrays, nx = {k: np.zeros((0, 0)) for k in "ABCD"}, nonlinear[1]
+        if nonlinear[2] != m or nonlinear[3] != len(COMMAND_NAMES):
+            raise ScenarioError(source, "controller.system", f"{table.system} has {nonlinear[2]} inputs and "
+                                f"{nonlinear[3]} outputs; the scenario maps {m} signals to 3 commands")
+    if dt is not None and not math.isclose(dt, period, rel_tol=1e-9):
+        raise ScenarioError(source, "controller.dt_s" if origin == "controller" else origin,
+                            f"a discrete system's dt ({dt:g} s) must equal the controller period "
+                            f"1/timing.controller_rate_hz = {period:g} s")
+    x0 = tuple(float(v) for v in (table.x0 or [0.0] * nx))
+    if len(x0) != nx:
+        raise ScenarioError(source, "controller.x0", f"has {len(x0)} entries; the system has {nx} states")
+    return StateSpaceSpec(signals=table.signals, inputs=tuple(inputs), outputs=tuple(outputs),
+                          A=_tuples(arrays["A"].tolist()), B=_tuples(arrays["B"].tolist()),
+                          C=_tuples(arrays["C"].tolist()), D=_tuples(arrays["D"].tolist()), dt_s=dt, x0=x0,
+                          system=table.system, nonlinear=None if nonlinear is None else table.system,
+                          source_dir=str(folder))
+
+
+def _names_from(inputs, outputs, f_in, f_out, source, key):
+    """The scenario's signal names, or the system's own (a file's ``inputs``/``outputs``)."""
+    for name, given, own in (("inputs", inputs, f_in), ("outputs", outputs, f_out)):
+        if given is not None and own is not None and list(given) != list(own):
+            raise ScenarioError(source, f"controller.{name}", f"{list(given)} differs from the system's own "
+                                f"{name} {list(own)}")
+    inputs = inputs if inputs is not None else f_in
+    outputs = outputs if outputs is not None else f_out
+    if inputs is None:
+        raise ScenarioError(source, "controller.inputs", "required: the system does not name its inputs")
+    if outputs is None:
+        raise ScenarioError(source, "controller.outputs", "required: the system does not name its outputs")
+    bad = [n for n in inputs if n not in SIGNAL_NAMES]
+    if bad:
+        raise ScenarioError(source, key, f"input {bad[0]!r} is not a signal; known: {', '.join(SIGNAL_NAMES)}")
+    if sorted(outputs) != sorted(COMMAND_NAMES) or len(set(inputs)) != len(inputs):
+        raise ScenarioError(source, key, f"outputs must name each command once ({', '.join(COMMAND_NAMES)}) "
+                            f"and inputs each signal at most once, not {list(outputs)} / {list(inputs)}")
+    return list(inputs), list(outputs)
+
+
+def _check_shapes(mats, m, source, origin):
+    """A, B, C, D as float arrays of consistent shapes (missing A, B, C: a static gain)."""
+    arrays = {}
+    for k in "ABCD":
+        value = mats.get(k)
+        if value is None:
+            continue
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ScenarioError(source, f"{origin}.{k}" if origin == "controller" else origin,
+                                f"{k} is not a numeric matrix (rows of equal length)") from None
+        if arr.ndim == 1 and arr.size == 0:
+            arr = arr.reshape(0, 0)
+        if arr.ndim != 2 or not np.isfinite(arr).all():
+            raise ScenarioError(source, f"{origin}.{k}" if origin == "controller" else origin,
+                                f"{k} must be a finite matrix (rows of numbers)")
+        arrays[k] = arr
+    if "D" not in arrays:
+        raise ScenarioError(source, origin, "the system has no D matrix")
+    given = [k for k in "ABC" if k in arrays]
+    if given and len(given) != 3:
+        raise ScenarioError(source, f"controller.{'ABC'[len(given)] if 'A' in given else 'A'}",
+                            "a dynamic controller needs A, B and C (a static gain only D)")
+    nx = arrays["A"].shape[0] if "A" in arrays else 0
+    want = {"A": (nx, nx), "B": (nx, m), "C": (3, nx), "D": (3, m)}
+    for k in "ABCD":
+        if k not in arrays:
+            arrays[k] = np.zeros(want[k])
+        elif arrays[k].size == 0 and 0 in want[k]:
+            arrays[k] = np.zeros(want[k])
+        elif arrays[k].shape != want[k]:
+            raise ScenarioError(source, f"{origin}.{k}" if origin == "controller" else origin,
+                                f"{k} is {arrays[k].shape[0]}x{arrays[k].shape[1]}; with {nx} states, {m} input "
+                                f"signals and 3 commands it must be {want[k][0]}x{want[k][1]}")
+    return arrays
+
+
+def _system_file(path, source):
+    """(matrices, dt or None, inputs or None, outputs or None) of a .toml or .npz system file."""
+    key = "controller.system"
+    if path.suffix == ".toml":
+        try:
+            return _system_values(read_toml(path, ScenarioError, missing="no such system file"), path)
+        except ScenarioError as exc:
+            raise ScenarioError(source, key, f"{path}: {exc.reason}") from None
+    if path.suffix != ".npz":
+        raise ScenarioError(source, key, f"{path.name}: a system file is .toml or .npz")
+    if not path.is_file():
+        raise ScenarioError(source, key, f"no such system file {path}")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {k: npz[k].tolist() for k in npz.files}
+    except (OSError, ValueError) as exc:
+        raise ScenarioError(source, key, f"{path}: not a readable .npz file ({exc})") from None
+    try:
+        return _system_values(data, path)
+    except ScenarioError as exc:
+        raise ScenarioError(source, key, f"{path}: {exc.reason}") from None
+
+
+def _system_values(data, path):
+    unknown = sorted(set(data) - {"A", "B", "C", "D", "dt_s", "time", "inputs", "outputs", "provenance"})
+    if unknown:
+        raise ScenarioError(path, "", f"unknown key {unknown[0]!r} (known: A, B, C, D, time, dt_s, inputs, outputs)")
+    time = data.get("time", "discrete" if "dt_s" in data else "continuous")
+    if time not in ("continuous", "discrete"):
+        raise ScenarioError(path, "", f"time must be 'continuous' or 'discrete', not {time!r}")
+    dt = data.get("dt_s")
+    if time == "discrete" and not (isinstance(dt, (int, float)) and dt > 0):
+        raise ScenarioError(path, "", "a discrete system needs dt_s > 0 (its sampling period, s)")
+    if time == "continuous" and dt is not None:
+        raise ScenarioError(path, "", "dt_s is for time = 'discrete'")
+    names = {}
+    for k in ("inputs", "outputs"):
+        v = data.get(k)
+        if v is not None and not (isinstance(v, list) and all(isinstance(s, str) for s in v)):
+            raise ScenarioError(path, "", f"{k} must be a list of signal names")
+        names[k] = v
+    mats = {k: data.get(k) for k in "ABCD"}
+    return mats, (None if time == "continuous" else float(dt)), names["inputs"], names["outputs"]
+
+
+@contextlib.contextmanager
+def _on_path(folder):
+    """The scenario's folder first on ``sys.path`` while a user's module is imported."""
+    sys.path.insert(0, str(folder))
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            sys.path.remove(str(folder))
+
+
+def load_object(ref, folder, source, key):
+    """The object ``module:name`` names (the scenario's folder on the path); ScenarioError if not."""
+    module_name, _, name = ref.partition(":")
+    if not module_name or not name:
+        raise ScenarioError(source, key, f"{ref!r} is not 'module:name'")
+    try:
+        with _on_path(folder):
+            module = importlib.import_module(module_name)
+    except Exception as exc:            # a user's module: any error it raises on import is bad input
+        raise ScenarioError(source, key, f"cannot import {module_name!r}: {type(exc).__name__}: {exc}") from None
+    obj = module
+    for part in name.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise ScenarioError(source, key, f"module {module_name!r} has no {name!r}")
+    return obj
+
+
+def _system_function(ref, source, folder):
+    """(matrices, dt, nonlinear, inputs, outputs) of a ``module:function`` returning a control system."""
+    import control
+
+    key = "controller.system"
+    fn = load_object(ref, folder, source, key)
+    try:
+        sys_ = fn()
+    except Exception as exc:            # a user's function
+        raise ScenarioError(source, key, f"{ref}() raised {type(exc).__name__}: {exc}") from None
+    if sys_ is True or not isinstance(sys_, control.NonlinearIOSystem):
+        raise ScenarioError(source, key, f"{ref}() returned {type(sys_).__name__}, not a control.StateSpace "
+                            "or control.NonlinearIOSystem")
+    dt = sys_.dt
+    if dt is True:
+        raise ScenarioError(source, key, f"{ref}() is discrete with an unspecified dt (True); give its period")
+    dt = None if not dt else float(dt)
+    if isinstance(sys_, control.StateSpace):
+        mats = {"A": sys_.A, "B": sys_.B, "C": sys_.C, "D": sys_.D}
+        return mats, dt, None, None, None
+    return {}, dt, (ref, sys_.nstates, sys_.ninputs, sys_.noutputs), None, None
+
+
+# ----------------------------------------------------------------------------------------------
+# python
+
+
+def check_python_class(spec, source, rate_hz):
+    """Import and construct the user's class once; refuse what cannot fly."""
+    cls = load_object(spec.class_ref, spec.source_dir, source, "controller.class")
+    if not isinstance(cls, type):
+        raise ScenarioError(source, "controller.class", f"{spec.class_ref} is not a class")
+    try:
+        obj = cls(rate_hz=rate_hz, **spec.options)
+    except Exception as exc:            # a user's constructor
+        raise ScenarioError(source, "controller.options", f"{spec.class_ref}(rate_hz={rate_hz}, **options) raised "
+                            f"{type(exc).__name__}: {exc}") from None
+    missing = [a for a in ("rate_hz", "input_names", "new_context") if not hasattr(obj, a)]
+    if missing:
+        raise ScenarioError(source, "controller.class", f"{spec.class_ref} does not implement the Controller "
+                            f"protocol: no {', '.join(missing)} (see cosim/controllers/protocol.py)")
+    if obj.rate_hz != rate_hz:
+        raise ScenarioError(source, "controller.class", f"{spec.class_ref} runs at {obj.rate_hz} Hz; the "
+                            f"scenario's controller rate is {rate_hz} Hz")
+    names = list(obj.input_names)
+    bad = [n for n in names if n not in SIGNAL_NAMES]
+    if bad or len(set(names)) != len(names):
+        raise ScenarioError(source, "controller.class", f"{spec.class_ref}.input_names must be distinct "
+                            f"signals of {', '.join(SIGNAL_NAMES)}; got {names}")
+    diag = list(getattr(obj, "diagnostic_names", ()))
+    if not all(isinstance(d, str) and d.isidentifier() for d in diag) or len(set(diag)) != len(diag):
+        raise ScenarioError(source, "controller.class", f"{spec.class_ref}.diagnostic_names must be distinct "
+                            f"identifiers; got {diag}")
+
+
+# ----------------------------------------------------------------------------------------------
+# fmu
+
+
+def _fmu(table, source, folder, rate_hz):
+    from cosim.config.fmu_check import check_fmu_controller
+
+    path = Path(table.fmu)
+    path = path if path.is_absolute() else folder / path
+    inputs = {var: sig for var, sig in table.inputs.items()}
+    check_fmu_controller(str(source), path, inputs, dict(table.outputs), dict(table.parameters), rate_hz)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return FmuSpec(signals=table.signals, fmu=str(path.resolve()), sha256=digest,
+                   inputs=tuple((var, _tuples(sig)) for var, sig in inputs.items()),
+                   outputs=tuple(table.outputs.items()),
+                   parameters=tuple((var, _tuples(v)) for var, v in table.parameters.items()))

@@ -1,0 +1,155 @@
+"""``kind = "statespace"``: a linear (or python-control nonlinear) controller sampled at the
+controller rate.
+
+A continuous system ``x' = A x + B u, y = C x + D u`` is sampled exactly by a zero-order hold on
+its inputs at the controller period (:func:`cosim.infra.discretize.zoh`); a discrete one must have
+that period. The signal convention's offsets (:mod:`cosim.controllers.signals`) and the order of
+the commands are folded into one matrix at construction, so a step is one matrix-vector product:
+``[y (3, COMMAND_NAMES order), x_next] = M [x, inputs (absolute), 1]``, the commands ``y`` held over
+the next period (``u_k`` with no delay through ``D``).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.controllers.protocol import COMMAND_NAMES
+from cosim.controllers.signals import DeviationController, command_offsets, input_offsets
+from cosim.infra.discretize import zoh
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpaceController:
+    """A sampled linear controller (parameters only; one flight's state is its context).
+
+    Build it with :meth:`from_spec`. ``M`` maps ``[x (nx), inputs (m), 1]`` to ``[commands (3),
+    x_next (nx)]``, absolute commands from absolute inputs.
+    """
+
+    rate_hz: int
+    input_names: tuple
+    M: np.ndarray
+    nx: int
+    x0: np.ndarray
+    diagnostic_names: tuple = ()
+
+    @classmethod
+    def from_matrices(cls, A, B, C, D, *, dt_s, rate_hz, input_names, output_names, trim=None,
+                      signals="deviation", x0=None):
+        """Sample ``(A, B, C, D)`` at ``rate_hz`` (``dt_s`` None: continuous, else discrete with that
+        period, which must be ``1/rate_hz``). ``output_names`` are the commands in the order of C's
+        rows; ``signals = "deviation"`` (the system's inputs and outputs are deviations from
+        ``trim``) or ``"absolute"``."""
+        A, B, C, D = (np.asarray(v, dtype=float) for v in (A, B, C, D))
+        nx, m = int(round(np.sqrt(A.size))), len(input_names)      # A is nx x nx (0 x 0: a static gain)
+        A, B, C, D = A.reshape(nx, nx), B.reshape(nx, m), C.reshape(3, nx), D.reshape(3, m)
+        period = 1.0 / int(rate_hz)
+        if dt_s is None:
+            Phi, Gam = zoh(A, B, period) if nx else (A, B)
+        else:
+            if not np.isclose(dt_s, period, rtol=1e-9, atol=0.0):
+                raise ValueError(f"discrete system dt {dt_s} s is not the controller period {period} s")
+            Phi, Gam = A, B
+        order = [list(output_names).index(name) for name in COMMAND_NAMES]
+        C, D = C[order], D[order]
+        if signals == "deviation":
+            if trim is None:
+                raise ValueError("a deviation-signal controller needs the trim")
+            x_off, u_off = input_offsets(input_names, trim), command_offsets(trim)
+        else:
+            x_off, u_off = np.zeros(m), np.zeros(3)
+        M = np.zeros((3 + nx, nx + m + 1))
+        M[:3, :nx], M[:3, nx:nx + m] = C, D
+        M[:3, -1] = u_off - D @ x_off
+        M[3:, :nx], M[3:, nx:nx + m] = Phi, Gam
+        M[3:, -1] = -Gam @ x_off
+        M.setflags(write=False)
+        x0 = np.zeros(nx) if x0 is None else np.asarray(x0, dtype=float).reshape(nx)
+        return cls(rate_hz=int(rate_hz), input_names=tuple(input_names), M=M, nx=nx, x0=x0)
+
+    @classmethod
+    def from_spec(cls, spec, trim, rate_hz):
+        """The controller of a :class:`cosim.config.controller_specs.StateSpaceSpec`."""
+        if spec.nonlinear is not None:
+            return NonlinearController.from_spec(spec, trim, rate_hz)
+        return cls.from_matrices(spec.A, spec.B, spec.C, spec.D, dt_s=spec.dt_s, rate_hz=rate_hz,
+                                 input_names=spec.inputs, output_names=spec.outputs, trim=trim,
+                                 signals=spec.signals, x0=spec.x0)
+
+    def new_context(self, inputs0):
+        """A fresh flight at the initial state ``x0`` (tick 0's inputs enter its first step)."""
+        return _Context(self)
+
+
+class _Context:
+    """One flight: ``w = [x, inputs, 1]`` and the result ``[commands, x_next]``."""
+
+    __slots__ = ("w", "res", "nx", "m", "dot")
+
+    def __init__(self, ctrl):
+        nx, m = ctrl.nx, len(ctrl.input_names)
+        self.w = np.zeros(nx + m + 1)
+        self.w[:nx] = ctrl.x0
+        self.w[-1] = 1.0
+        self.res = np.empty(3 + nx)
+        self.nx, self.m, self.dot = nx, m, ctrl.M.dot
+
+    def step(self, t_s, inputs):
+        w, res, nx = self.w, self.res, self.nx
+        w[nx:nx + self.m] = inputs
+        self.dot(w, res)
+        w[:nx] = res[3:]
+        return res[:3].tolist()
+
+    def close(self):
+        """Nothing to release."""
+
+
+@dataclass(frozen=True, eq=False)
+class NonlinearController:
+    """A python-control ``NonlinearIOSystem`` (from ``system = "module:function"``), in its own
+    convention, stepped with its inputs held over each period: a discrete system by its update
+    function, a continuous one integrated by scipy's RK45 (rtol 1e-8, atol 1e-10)."""
+
+    rate_hz: int
+    input_names: tuple
+    system: object
+    order: tuple
+    x0: np.ndarray
+    diagnostic_names: tuple = ()
+
+    @classmethod
+    def from_spec(cls, spec, trim, rate_hz):
+        from cosim.config.controller_specs import load_object
+
+        system = load_object(spec.nonlinear, spec.source_dir, spec.nonlinear, "controller.system")()
+        order = tuple(list(spec.outputs).index(name) for name in COMMAND_NAMES)
+        inner = cls(rate_hz=int(rate_hz), input_names=tuple(spec.inputs), system=system, order=order,
+                    x0=np.asarray(spec.x0, dtype=float))
+        return DeviationController(inner, trim) if spec.signals == "deviation" else inner
+
+    def new_context(self, inputs0):
+        return _NonlinearContext(self)
+
+
+class _NonlinearContext:
+    __slots__ = ("ctrl", "x", "dt")
+
+    def __init__(self, ctrl):
+        self.ctrl, self.x, self.dt = ctrl, ctrl.x0.copy(), 1.0 / ctrl.rate_hz
+
+    def step(self, t_s, inputs):
+        from scipy.integrate import solve_ivp
+
+        sys_, u, x = self.ctrl.system, np.asarray(inputs, dtype=float), self.x
+        y = np.asarray(sys_.output(t_s, x, u), dtype=float).reshape(-1)
+        if sys_.isdtime(strict=True):
+            self.x = np.asarray(sys_.dynamics(t_s, x, u), dtype=float).reshape(-1)
+        elif x.size:
+            sol = solve_ivp(lambda t, xx: sys_.dynamics(t, xx, u), (t_s, t_s + self.dt), x,
+                            rtol=1e-8, atol=1e-10)
+            self.x = sol.y[:, -1]
+        return [float(y[i]) for i in self.ctrl.order]
+
+    def close(self):
+        """Nothing to release."""
