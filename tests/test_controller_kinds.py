@@ -3,6 +3,7 @@ Python classes, parsed, refused when they cannot fly, and flown on the real JSBS
 
 import math
 import textwrap
+from types import SimpleNamespace
 
 import control
 import numpy as np
@@ -15,7 +16,7 @@ from cosim.controllers.statespace import StateSpaceController
 from cosim.infra.errors import ScenarioError
 from cosim.infra.outcomes import RunStatus
 from cosim.plants.actuators import TrimPoint
-from cosim.runs.runner import fly_scenario
+from cosim.runs.runner import fly_scenario, run_scenario
 
 TRIM = TrimPoint(mass_kg=263000.0, vtas_mps=92.6, altitude_m=600.0, alpha_rad=0.1, theta_rad=0.1,
                  fpa_rad=0.0, elevator_rad=-0.02, stabilizer_rad=-0.03, epr=1.2, thrust_fraction=0.25)
@@ -220,14 +221,25 @@ def test_a_statespace_controller_flies_the_airframe_without_the_papers_sections(
     switching function or observer columns, and the report and metrics cope."""
     text = ('[controller]\nkind = "statespace"\ninputs = ["fpa_error_rad"]\n'
             'outputs = ["elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd"]\nD = [[0.0], [0.0], [0.0]]\n')
-    flown = fly_scenario(load_scenario(scenario_file(tmp_path, text)), progress=False)
-    table, trim = flown.table, flown.trim
-    assert flown.outcome.status is RunStatus.OK
+    import json
+
+    import pandas as pd
+
+    result = run_scenario(load_scenario(scenario_file(tmp_path, text)), out_dir=tmp_path / "run", progress=False)
+    assert result.status is RunStatus.OK and result.metrics["passed"]
+    table = pd.read_parquet(tmp_path / "run" / "timeseries.parquet")
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    trim = SimpleNamespace(**manifest["trim"])
+    html = (tmp_path / "run" / "report.html").read_text()
+    assert "<h2>States and tracking error</h2>" in html
+    for absent in ("switching function</h2>", "<h2>Observer error</h2>", "Design robustness"):
+        assert absent not in html
+    assert result.metrics["max_abs_sigma"] is None
     np.testing.assert_array_equal(table["ctrl.elevator_rad"], trim.elevator_rad)
     np.testing.assert_array_equal(table["ctrl.stabilizer_rad"], trim.stabilizer_rad)
     np.testing.assert_array_equal(table["ctrl.epr"], trim.epr)
     assert not [c for c in table.columns if c.startswith(("ctrl.sigma", "obs.", "ctrl.x_r"))]
-    assert flown.controller["kind"] == "statespace" and flown.controller["inputs"] == ["fpa_error_rad"]
+    assert manifest["controller"]["kind"] == "statespace" and manifest["controller"]["inputs"] == ["fpa_error_rad"]
     # From trim with trim commands the airframe stays near trim for 3 s.
     assert np.abs(np.degrees(table["plant.fpa_rad"] - trim.fpa_rad)).max() < 0.2
 

@@ -51,6 +51,10 @@ def _has(table, name):
     return name in table.columns and np.isfinite(np.asarray(table[name], dtype=float)).any()
 
 
+def _column(table, name):
+    return np.asarray(table[name], dtype=float)
+
+
 def _time(table):
     return np.asarray(table["time_s"], dtype=float)
 
@@ -110,10 +114,18 @@ def states_figure(table):
     _finish(ax, "FPA (deg)", legend=True)
     ax = axes[0, 1]
     sigma_cols = [c for c in table.columns if c.startswith("ctrl.sigma")]
-    for c in sigma_cols:
-        _plot(ax, table, c, "plant", label=c)
-    _plot(ax, table, "nominal.sigma", "nominal")
-    _finish(ax, "switching function σ", legend=True)
+    if sigma_cols:
+        for c in sigma_cols:
+            _plot(ax, table, c, "plant", label=c)
+        _plot(ax, table, "nominal.sigma", "nominal")
+        _finish(ax, "switching function σ", legend=True)
+    else:                         # a controller kind without one: the FPA tracking error instead
+        for source in ("nominal", "plant"):
+            if _has(table, f"{source}.fpa_rad"):
+                error = _column(table, "ref.fpa_rad") - _column(table, f"{source}.fpa_rad")
+                ax.plot(_time(table), error * DEG_PER_RAD, color=COLOURS.get(source),
+                        label=LABELS.get(source, source), lw=1.2)
+        _finish(ax, "FPA error ref − fpa (deg)", legend=True)
     panels = (("q_rad_s", "q (deg/s)", DEG_PER_RAD), ("vtas_mps", "V_tas (m/s)", 1.0),
               ("alpha_rad", "α (deg)", DEG_PER_RAD), ("theta_rad", "θ (deg)", DEG_PER_RAD),
               ("altitude_m", "altitude (m)", 1.0))
@@ -127,7 +139,8 @@ def states_figure(table):
     _finish(ax, "EPR", legend=True)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    return _finish_figure(fig, axes, table, "States and switching function (shaded: fault active)")
+    title = "States and switching function" if sigma_cols else "States and FPA tracking error"
+    return _finish_figure(fig, axes, table, f"{title} (shaded: fault active)")
 
 
 def surfaces_figure(table, limits=None):

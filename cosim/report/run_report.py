@@ -65,12 +65,20 @@ def render_run_report(table, metrics, manifest, design=None):
              _oscillation_box(metrics),
              _chatter_box(metrics.get("chatter") or {}),
              "<h2>Thresholds</h2>", _thresholds_table(metrics.get("thresholds") or {})]
+    # The paper's law's sections (switching function, observer, design robustness) appear only for
+    # a run that has them: another controller kind records neither sigma nor an estimate.
+    has_sigma = any(c.startswith("ctrl.sigma") for c in table.columns)
+    has_observer = "obs.error_norm" in table.columns
+    ism = (manifest.get("controller") or {}).get("kind", "ism_uio") == "ism_uio"
     plots = (
-        ("States and switching function", "like the paper's Figures 2(a), 3(a)",
+        ("States and switching function" if has_sigma else "States and tracking error",
+         "like the paper's Figures 2(a), 3(a)" if has_sigma else
+         f"controller kind {(manifest.get('controller') or {}).get('kind', '?')}: no switching function",
          lambda: figures.states_figure(table)),
         ("Control surface deflections", "like the paper's Figures 2(b), 3(b): command vs actual",
          lambda: figures.surfaces_figure(table, limits)),
-        ("Observer error", "like the paper's Figure 1", lambda: figures.observer_figure(table)),
+        ("Observer error", "like the paper's Figure 1", lambda: figures.observer_figure(table)) if has_observer
+        else None,
         ("Nonlinear airframe vs linear predictions",
          "lock-step: the paper's linear model driven by the airframe's surface positions and EPR; "
          "closed loop: the same controller and faults on the linear model; fault-free twin: the airframe "
@@ -80,11 +88,11 @@ def render_run_report(table, metrics, manifest, design=None):
         ("Chatter evidence", "surface rate and the densest window of rate reversals",
          lambda: figures.chatter_figure(table, metrics.get("chatter"))),
     )
-    for title, caption, make in plots:
+    for title, caption, make in filter(None, plots):
         parts.append(f"<h2>{_e(title)}</h2><p class='muted'>{_e(caption)}</p>")
         parts.append(_figure(make, title))
     parts.append(_section(lambda: validity_section_html(table, limits=limits), "Linearization validity"))
-    if design is not None:
+    if design is not None and ism:
         parts.append(_section(lambda: robustness_section_html(design, scenario.get("faults") or []),
                               "Design robustness"))
     parts += ["<h2>All metrics</h2>", _metrics_table(metrics),

@@ -589,6 +589,8 @@ def summary_lines(result):
     for name, unit in (("fpa_max_error_deg", "deg"), ("fpa_rms_error_deg", "deg"),
                        ("fpa_max_dev_from_nominal_deg", "deg"), ("vtas_max_dev_mps", "m/s"),
                        ("max_abs_sigma", ""), ("lin_vs_nonlin_fpa_rms_deg", "deg")):
+        if name == "max_abs_sigma" and m.get(name) is None:
+            continue               # a controller kind without a switching function
         lines.append("  " + fmt(name, unit).rstrip())
     for name, judged in m.get("thresholds", {}).items():
         if judged.get("source") == "default" and judged.get("pass"):
