@@ -1,7 +1,8 @@
 """Command line: ``python -m cosim <command>``.
 
 Parses arguments and delegates; each command lives in ``cosim/commands/<name>.py`` and exposes
-``add_arguments(parser)`` and ``main(args) -> int``. Nothing heavy is imported until a command runs.
+``add_arguments(parser)`` and ``main(args) -> int`` (a hyphen in a command's name is an underscore in its
+module's: ``export-fmu`` is ``export_fmu.py``). Nothing heavy is imported until a command runs.
 """
 
 import argparse
@@ -23,11 +24,16 @@ COMMANDS = {
     "campaign": "run a sweep or Monte Carlo campaign on local cores or a Dask cluster",
     "bench": "measure the harness's speed against bare JSBSim",
     "schema": "print the JSON Schema of the scenario or campaign file (for editors)",
+    "export-fmu": "package the paper's controller, its design baked in, as an FMI 2.0 co-simulation FMU",
 }
 
 
+def _module_name(name):
+    return f"cosim.commands.{name.replace('-', '_')}"
+
+
 def _command_module(name):
-    return importlib.import_module(f"cosim.commands.{name}")
+    return importlib.import_module(_module_name(name))
 
 
 def build_parser(available=None):
@@ -46,7 +52,7 @@ def build_parser(available=None):
 def _available_commands():
     found = []
     for name in COMMANDS:
-        if importlib.util.find_spec(f"cosim.commands.{name}") is not None:
+        if importlib.util.find_spec(_module_name(name)) is not None:
             found.append(name)
     return found
 
