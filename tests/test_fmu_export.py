@@ -231,6 +231,17 @@ def test_the_fmu_runs_without_cosim(default_fmu, tmp_path):
     assert math.isfinite(float(done.stdout.split()[-1]))
 
 
+def test_help_states_the_default_controller():
+    import argparse
+
+    from cosim.commands import export_fmu
+
+    parser = argparse.ArgumentParser()
+    export_fmu.add_arguments(parser)
+    text = " ".join(parser.format_help().split())
+    assert f"rho = {PAPER_RHO:g}, delta = {DEFAULT_DELTA:g}, fixed rho" in text
+
+
 def test_bad_out_or_scenario_exits_2_and_writes_nothing(tmp_path, capsys):
     (tmp_path / "taken.fmu").mkdir()
     (tmp_path / "file").write_text("x", encoding="utf-8")

@@ -4,17 +4,15 @@ Packages the paper's controller, its design baked in, as an FMI 2.0 co-simulatio
 (:mod:`cosim.runs.fmu_export`). Exit status 0 when written, 2 on bad input (nothing written).
 """
 
-from cosim.config.models import GAINS
-
 
 def add_arguments(parser):
-    parser.add_argument("--gains", choices=GAINS, default=None,
+    parser.add_argument("--gains", choices=("paper", "synthesized"), default=None,
                         help="gain set baked in (default: the scenario's; paper without --scenario)")
     parser.add_argument("--scenario", metavar="FILE", default=None,
                         help="scenario (TOML) whose [initial] trim, [timing] controller_rate_hz and [controller] "
                              "rho, delta, adaptive_rho, gains or artifact are baked in; default: the paper's design "
                              "point (263 t, 92.6 m/s, 600 m, level) with the default [controller] (paper gains, "
-                             "rho = 2, the schema's default delta, fixed rho) at 120 Hz")
+                             "rho = 2, delta = 0.25, fixed rho: the defaults of scenarios/README.md) at 120 Hz")
     parser.add_argument("--out", metavar="FILE.fmu", required=True,
                         help="the FMU file (*.fmu), written atomically; a folder or read-only file is refused")
 

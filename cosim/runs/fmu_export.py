@@ -177,15 +177,19 @@ def _build(folder, controller, trim, provenance):
     np.savez(src / slave.DESIGN_FILE, **baked_values(controller, trim))
     (src / slave.PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2) + "\n", encoding="utf-8")
     dest = folder / f"{MODEL_NAME}.fmu"
+    # The builder imports the script as a top-level module from its folder and leaves both behind.
+    # Build from this copy (not one an FMU instance of this process imported), then put back what
+    # was there, so a later instance imports the module from its own FMU.
     path_before = list(sys.path)
+    loaded = sys.modules.pop(script.stem, None)
     try:
         FmuBuilder.build_FMU(script, dest=dest, project_files=[src / slave.DESIGN_FILE, src / slave.PROVENANCE_FILE],
                              canHandleVariableCommunicationStepSize=False)
     finally:
-        # The builder imports the script as a top-level module from its folder and leaves both
-        # behind: drop them, so a later FMU instance in this process imports its own copy.
         sys.path[:] = path_before
         sys.modules.pop(script.stem, None)
+        if loaded is not None:
+            sys.modules[script.stem] = loaded
     return dest
 
 
