@@ -13,7 +13,7 @@ import pytest
 from cosim.measure import bench
 from cosim.cli import main as cli_main
 
-FIGURES = ("bare_steps_per_s", "cosim_steps_per_s", "ratio", "run_wall_s", "design_s",
+FIGURES = ("bare_steps_per_s", "cosim_steps_per_s", "ratio", "ratio_by_controller", "run_wall_s", "design_s",
            "campaign_efficiency_2w", "peak_rss_mb")
 
 
@@ -30,11 +30,14 @@ def test_quick_bench_writes_every_figure(quick_record):
     record = json.loads(path.read_text(encoding="utf-8"))
     assert tuple(record["figures"]) == FIGURES
     for name, value in record["figures"].items():
-        assert math.isfinite(value) and value > 0.0, name
+        for v in (value.values() if isinstance(value, dict) else [value]):
+            assert math.isfinite(v) and v > 0.0, name
+    assert set(record["figures"]["ratio_by_controller"]) == {"ism_uio", "statespace", "fmu"}
     assert record["quick"] is True
     assert {"platform", "cpu_count", "python"} <= set(record["machine"])
     assert record["git_revision"] and record["packages"]["jsbsim"]
-    assert set(record["goals"]) == {"ratio", "design_s", "campaign_efficiency_2w"}
+    assert set(record["goals"]) == {"ratio", "design_s", "campaign_efficiency_2w", "ratio_by_controller.ism_uio",
+                                    "ratio_by_controller.statespace"}
     for goal in record["goals"].values():
         assert isinstance(goal["met"], bool)
 
@@ -53,6 +56,14 @@ def test_quick_bench_flew_what_it_claims(quick_record):
     if loop["status"] == "ok":
         assert loop["steps"] == round(bench.QUICK_DURATION_S * bench.RATE_HZ)
     assert details["run_wall_s"]["status"] in ("ok", "diverged")
+    # Each kind flew stab_runaway (the FMU is the paper's law exported: it flies like the native one).
+    kinds = details["ratio_by_controller"]
+    for kind, flight in kinds["flights"].items():
+        assert flight["status"] in ("ok", "diverged"), kind
+        assert figures["ratio_by_controller"][kind] == pytest.approx(
+            flight["cosim_steps_per_s"] / flight["bare_steps_per_s"], rel=1e-12)
+        assert kinds["step_us"][kind] > 0.0
+    assert kinds["flights"]["fmu"]["stop_time_s"] == kinds["flights"]["ism_uio"]["stop_time_s"]
     assert details["peak_rss_mb"]["status"] in ("ok", "diverged")
     one, two = details["campaign_efficiency_2w"]["one_worker"], details["campaign_efficiency_2w"]["two_workers"]
     assert one["runs"] == two["runs"] == 4 and one["failed"] == two["failed"] == 0

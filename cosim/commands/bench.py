@@ -21,6 +21,10 @@ def add_arguments(parser):
 
 
 def _print_figure(name, value):
+    if isinstance(value, dict):             # a figure per controller kind
+        for kind, v in value.items():
+            _print_figure(f"{name}.{kind}", v)
+        return
     shown = f"{value:,.0f}" if value >= 1000 else f"{value:.3f}"
     print(f"{name:24s} {shown:>12s} {_UNITS.get(name, '')}", flush=True)
 
@@ -45,8 +49,13 @@ def main(args):
           f"(first results after {d['campaign_efficiency_2w']['one_worker']['first_results_s']:.2f} s on 1 worker, "
           f"{d['campaign_efficiency_2w']['two_workers']['first_results_s']:.2f} s on 2); "
           f"the {rss['duration_s']:.0f} s run of {rss['scenario']} ended {rss['status']}" + (f" ({rss['reason']})" if rss.get("reason") else ""))
+    kinds = d["ratio_by_controller"]
+    print("controller kinds on stab_runaway: " + "; ".join(
+        f"{kind} ratio {ratio:.3f}, step {kinds['step_us'][kind]:.1f} us alone, flight {kinds['flights'][kind]['status']}"
+        for kind, ratio in result["figures"]["ratio_by_controller"].items()))
     for name, goal in result["goals"].items():
-        value = result["figures"][name]
+        head, _, kind = name.partition(".")
+        value = result["figures"][head][kind] if kind else result["figures"][name]
         print(f"goal {name} {goal['goal']}: {value:.3f} -> {'met' if goal['met'] else 'NOT met'}")
     if args.json is not None:
         record = {"benchmark": "cosim bench", **result, "loadavg_before": load_before,

@@ -14,7 +14,10 @@ Figures, all on the project's airframe at 120 Hz:
 * ``ratio`` = cosim / bare (goal >= 0.5);
 * ``run_wall_s``: ``run_scenario`` of ``stab_runaway`` without the HTML report (design, trim, the
   three flights, metrics, run folder), imports already done;
-* ``design_s``: ``build_design("synthesized")`` without the in-process cache (goal < 1 s);
+* ``ratio_by_controller``: the ratio per controller kind (``ism_uio`` as shipped, ``statespace``
+  the LQR baseline, ``fmu`` the paper's law exported and flown through FMPy; goal >= 0.5 for the
+  first two), with each kind's step cost alone in the details (:func:`ratio_by_controller`);
+* ``design_s``: ``build_design("synthesized")`` without the in-process cache (goal < 0.5 s);
 * ``campaign_efficiency_2w``: campaign throughput on 2 workers over 2 x the 1-worker throughput,
   both measured in this call, once the workers have started (goal >= 0.85); the efficiency with
   the start-up included is in the details (:func:`campaign_efficiency_2w`);
@@ -84,8 +87,10 @@ def bare_steps_per_s(quick=False, seconds_simulated=60.0):
     return {"bare_steps_per_s": n / wall, "steps": n, "wall_s": wall, "cpu_s": cpu}
 
 
-def cosim_steps_per_s(quick=False):
+def cosim_steps_per_s(quick=False, controller=None):
     """The airframe flight of stab_runaway as the runner flies it, timed from the trimmed plant.
+
+    ``controller``: a ``[controller]`` table (dict) flown instead of the scenario's own.
 
     Returns
     -------
@@ -102,7 +107,7 @@ def cosim_steps_per_s(quick=False):
     from cosim.sim.references import reference_series
     from cosim.runs.runner import load_design
 
-    sc = _scenario(QUICK_DURATION_S if quick else None)
+    sc = _scenario(QUICK_DURATION_S if quick else None, None if controller is None else {"controller": controller})
     design, _, _ = load_design(sc)
     ctrl_rate = sc.timing.controller_rate_hz
     reference = reference_series(sc.reference, 1.0 / ctrl_rate, sc.n_control_steps + 1)
@@ -293,11 +298,87 @@ def peak_rss_mb(quick=False, duration_s=600.0, scenario=RSS_SCENARIO):
     return {**figures, "duration_s": duration, "scenario": str(Path(scenario).relative_to(PROJECT_ROOT))}
 
 
+#: The state-space kind's benchmark controller: the shipped LQR baseline (issue 13).
+LQR_SYSTEM = PROJECT_ROOT / "controllers" / "lqr_servo.toml"
+
+
+def _kind_tables(folder):
+    """``[controller]`` tables of stab_runaway per kind: the paper's law as shipped, the LQR baseline
+    as a state-space system, and the paper's law exported as an FMU (into ``folder``, trimmed and
+    designed as stab_runaway flies it) flown through FMPy with its name = name mapping."""
+    from cosim.runs.fmu_export import export_fmu
+
+    fmu = Path(folder) / "ism_uio.fmu"
+    export_fmu(fmu, scenario_path=SCENARIO)
+    signals = ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")
+    commands = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
+    return {"ism_uio": None,
+            "statespace": {"kind": "statespace", "system": str(LQR_SYSTEM)},
+            "fmu": {"kind": "fmu", "signals": "absolute", "fmu": str(fmu), "inputs": {n: n for n in signals},
+                    "outputs": {c: c for c in commands}}}
+
+
+def controller_step_us(controller_table, repeats=2000):
+    """Wall time (µs) of one ``context.step`` of a kind on trim-like inputs, alone (no plant): what
+    a kind adds per controller tick besides JSBSim."""
+    from cosim.controllers.kinds import build_controller
+    from cosim.plants.jsbsim_plant import JSBSimPlant
+    from cosim.runs.runner import load_design
+
+    sc = _scenario(None, None if controller_table is None else {"controller": controller_table})
+    design, _, _ = load_design(sc)
+    with JSBSimPlant(aircraft=sc.airframe, rate_hz=sc.timing.plant_rate_hz) as plant:
+        ini = sc.initial
+        trim = plant.trim(mass_kg=ini.mass_kg, vtas_mps=ini.vtas_mps, altitude_m=ini.altitude_m,
+                          fpa_rad=ini.fpa_deg * RAD_PER_DEG)
+    ctrl = build_controller(sc.controller, design, trim, sc.timing.controller_rate_hz)
+    values = {"q_rad_s": 0.001, "vtas_mps": trim.vtas_mps + 0.1, "alpha_rad": trim.alpha_rad,
+              "theta_rad": trim.theta_rad, "fpa_rad": trim.fpa_rad, "altitude_m": trim.altitude_m,
+              "fpa_ref_rad": trim.fpa_rad + 0.01, "vtas_ref_mps": trim.vtas_mps,
+              "fpa_error_rad": 0.01, "vtas_error_mps": -0.1}
+    inputs = [values[name] for name in ctrl.input_names]
+    context = ctrl.new_context(inputs)
+    try:
+        dt = 1.0 / ctrl.rate_hz
+        t0 = time.perf_counter()
+        for k in range(repeats):
+            context.step(k * dt, inputs)
+        wall = time.perf_counter() - t0
+    finally:
+        close = getattr(context, "close", None)
+        if close is not None:
+            close()
+    return 1e6 * wall / repeats
+
+
+def ratio_by_controller(quick=False, repeats=3):
+    """cosim / bare JSBSim per controller kind on stab_runaway, each kind's flights alternated with
+    bare stepping like :func:`stepping_pair` (the fastest of each kept), plus each kind's step cost
+    alone (:func:`controller_step_us`), so the ratio can be read against what the kind costs."""
+    repeats = 1 if quick else int(repeats)
+    out = {"ratio_by_controller": {}, "step_us": {}, "flights": {}}
+    with tempfile.TemporaryDirectory(prefix="cosim_bench_kinds_") as tmp:
+        tables = _kind_tables(tmp)
+        for kind, table in tables.items():
+            bare, loop = [], []
+            for _ in range(repeats):
+                bare.append(bare_steps_per_s(quick=quick))
+                loop.append(cosim_steps_per_s(quick=quick, controller=table))
+            best_bare = max(r["bare_steps_per_s"] for r in bare)
+            best = max(loop, key=lambda r: r["cosim_steps_per_s"])
+            out["ratio_by_controller"][kind] = best["cosim_steps_per_s"] / best_bare
+            out["step_us"][kind] = controller_step_us(table, repeats=200 if quick else 2000)
+            out["flights"][kind] = {"status": best["status"], "stop_time_s": best["stop_time_s"],
+                                    "cosim_steps_per_s": best["cosim_steps_per_s"], "bare_steps_per_s": best_bare}
+    return out
+
+
 #: The rest of :func:`run_all` after the stepping pair: figure name -> function.
-MEASUREMENTS = (("run_wall_s", run_wall_s), ("design_s", design_s),
+MEASUREMENTS = (("run_wall_s", run_wall_s), ("design_s", design_s), ("ratio_by_controller", ratio_by_controller),
                 ("campaign_efficiency_2w", campaign_efficiency_2w), ("peak_rss_mb", peak_rss_mb))
-GOALS = {"ratio": (">=", 0.5), "design_s": ("<", 1.0), "campaign_efficiency_2w": (">=", 0.85)}
-FIGURES = ("bare_steps_per_s", "cosim_steps_per_s", "ratio", "run_wall_s", "design_s",
+GOALS = {"ratio": (">=", 0.5), "design_s": ("<", 0.5), "campaign_efficiency_2w": (">=", 0.85),
+         "ratio_by_controller.ism_uio": (">=", 0.5), "ratio_by_controller.statespace": (">=", 0.5)}
+FIGURES = ("bare_steps_per_s", "cosim_steps_per_s", "ratio", "ratio_by_controller", "run_wall_s", "design_s",
            "campaign_efficiency_2w", "peak_rss_mb")
 
 
@@ -334,7 +415,7 @@ def run_all(quick=False, report=None):
     figures, details = {}, {}
 
     def put(name, value):
-        figures[name] = float(value)
+        figures[name] = {k: float(v) for k, v in value.items()} if isinstance(value, dict) else float(value)
         if report is not None:
             report(name, figures[name])
 
@@ -349,7 +430,8 @@ def run_all(quick=False, report=None):
     figures = {name: figures[name] for name in FIGURES}
     goals = {}
     for name, (op, limit) in GOALS.items():
-        value = figures[name]
+        head, _, kind = name.partition(".")
+        value = figures[head][kind] if kind else figures[name]
         goals[name] = {"goal": f"{op} {limit}", "met": value >= limit if op == ">=" else value < limit}
     return {"figures": figures, "details": details, "goals": goals, "quick": bool(quick),
             "scenario": str(SCENARIO.relative_to(PROJECT_ROOT)), "scenario_overrides": SCENARIO_OVERRIDES,
