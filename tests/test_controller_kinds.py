@@ -283,3 +283,15 @@ def test_a_step_returning_too_few_values_fails_the_run_with_the_counts(tmp_path)
     flown = fly_scenario(load_scenario(path), progress=False)
     assert flown.outcome.status is RunStatus.FAILED
     assert "returned 2 values, not 6 (3 commands and 3 diagnostics)" in flown.outcome.reason
+
+
+def test_cosim_run_refuses_a_bad_controller_in_one_line_and_writes_nothing(tmp_path, capsys):
+    from cosim.cli import main as cli_main
+
+    _user_laws(tmp_path)
+    path = scenario_file(tmp_path, '[controller]\nkind = "python"\nclass = "my_laws:NotAController"\n')
+    out = tmp_path / "run"
+    assert cli_main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "controller.class" in err[0] and "does not implement the Controller protocol" in err[0]
+    assert not out.exists()

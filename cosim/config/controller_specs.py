@@ -11,7 +11,7 @@ import hashlib
 import importlib
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -60,9 +60,12 @@ class PythonSpec:
     ``Class(rate_hz=..., **options)`` once per run (the scenario's folder on the import path)."""
     signals: str
     class_ref: str
-    options: dict = field(default_factory=dict)
+    options: tuple = ()           # ((name, value), ...): hashable, like every spec
     source_dir: str = ""
     kind: str = "python"
+
+    def option_map(self):
+        return {name: _lists(value) for name, value in self.options}
 
 
 @dataclass(frozen=True)
@@ -105,8 +108,8 @@ def build_spec(table, source, rate_hz):
     if table.kind == "statespace":
         return _statespace(table, source, folder, rate_hz)
     if table.kind == "python":
-        spec = PythonSpec(signals=table.signals, class_ref=table.class_, options=dict(table.options),
-                          source_dir=str(folder))
+        spec = PythonSpec(signals=table.signals, class_ref=table.class_,
+                          options=tuple((k, _tuples(v)) for k, v in table.options.items()), source_dir=str(folder))
         check_python_class(spec, source, rate_hz)
         return spec
     return _fmu(table, source, folder, rate_hz)
@@ -327,7 +330,7 @@ def check_python_class(spec, source, rate_hz):
     if not isinstance(cls, type):
         raise ScenarioError(source, "controller.class", f"{spec.class_ref} is not a class")
     try:
-        obj = cls(rate_hz=rate_hz, **spec.options)
+        obj = cls(rate_hz=rate_hz, **spec.option_map())
     except Exception as exc:            # a user's constructor
         raise ScenarioError(source, "controller.options", f"{spec.class_ref}(rate_hz={rate_hz}, **options) raised "
                             f"{type(exc).__name__}: {exc}") from None

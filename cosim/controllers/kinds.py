@@ -26,7 +26,7 @@ def build_controller(spec, design, trim, rate_hz, vtas_ref_mps=None):
         from cosim.config.controller_specs import load_object
 
         cls = load_object(spec.class_ref, spec.source_dir, spec.class_ref, "controller.class")
-        inner = UserController(cls(rate_hz=int(rate_hz), **spec.options), spec.class_ref)
+        inner = UserController(cls(rate_hz=int(rate_hz), **spec.option_map()), spec.class_ref)
     elif spec.kind == "fmu":
         from pathlib import Path
 
