@@ -68,6 +68,14 @@ class PlantFailure(RuntimeError):
     """
 
 
+class ControllerFailure(RuntimeError):
+    """The controller failed during a run (an FMU returned an error status, or non-finite commands).
+
+    A run outcome like :class:`PlantFailure`: the loop ends the run as failed with this message and
+    keeps the data recorded so far.
+    """
+
+
 def _read_bytes(path, error_type, missing):
     """The bytes of the regular file ``path``; every way the read can fail raises ``error_type``."""
     source = str(path)
