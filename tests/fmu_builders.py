@@ -94,14 +94,17 @@ class {cls}(Fmi2Slave):
 
 _SPACE3 = '''
 import numpy as np
-from pythonfmu3 import Fmi3Causality, Fmi3Variability, Fmi3Slave, Float64, Int32, UInt64, Boolean, Dimension
+from pythonfmu3 import (Fmi3Causality, Fmi3Variability, Fmi3Slave, Fmi3Status, Fmi3StepResult, Float64, Int32,
+                        UInt64, Boolean, Dimension)
 
 EVENTS = []
 
 
 class {cls}(Fmi3Slave):
     """y = K u + w (K is 3 x m, u has m entries, m a structural parameter, start 3); z = sum(u);
-    Y2 = [[y0, y1], [y2, w]] (a 2 x 2 output). Fails (raises) from t >= fail_at."""
+    Y2 = [[y0, y1], [y2, w]] (a 2 x 2 output). From t >= fail_at it raises (pythonfmu3 returns
+    fmi3Fatal), from t >= error_at it logs and returns fmi3Error, from t >= stop_at it asks to end
+    the simulation (terminateSimulation)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -116,6 +119,8 @@ class {cls}(Fmi3Slave):
         self.count_in = 0
         self.flag = False
         self.fail_at = 1e9
+        self.error_at = 1e9
+        self.stop_at = 1e9
         EVENTS.append("instantiate")
 
         def setter(name):
@@ -133,6 +138,8 @@ class {cls}(Fmi3Slave):
                                        dimensions=[Dimension(start="3"), Dimension(valueReference="1")],
                                        setter=setter("K")))
         self.register_variable(Float64("fail_at", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed))
+        self.register_variable(Float64("error_at", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed))
+        self.register_variable(Float64("stop_at", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed))
         self.register_variable(Boolean("flag", causality=Fmi3Causality.parameter, variability=Fmi3Variability.fixed))
         self.register_variable(Float64("u", causality=Fmi3Causality.input, variability=Fmi3Variability.continuous,
                                        dimensions=[Dimension(valueReference="1")], setter=setter("u")))
@@ -150,6 +157,11 @@ class {cls}(Fmi3Slave):
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_at:
             raise RuntimeError(f"commanded failure at t = {{current_time:g}}")
+        if current_time >= self.error_at:
+            self.log(f"commanded error status at t = {{current_time:g}}", Fmi3Status.error)
+            return Fmi3StepResult(status=Fmi3Status.error)
+        if current_time >= self.stop_at:
+            return Fmi3StepResult(terminateSimulation=True)
         self.y = self.K @ self.u + self.w
         self.z = float(np.sum(self.u))
         self.Y2 = np.array([[self.y[0], self.y[1]], [self.y[2], self.w]])

@@ -310,6 +310,38 @@ def test_an_fmu_error_mid_flight_is_a_controller_failure_with_its_message(fmus):
         controller.close()
 
 
+def space_context(fmus, parameters):
+    plan = check_fmu_controller(SOURCE, fmus["space3"], SPACE_IN, SPACE_OUT, parameters, 100)
+    controller = FmuController(fmus["space3"], plan, 100, parameters)
+    return controller, controller.new_context([0.0, 0.0, 90.0, 0.0])
+
+
+def test_an_error_status_is_freed_without_terminate_and_a_stop_request_is_terminated(fmus):
+    controller, context = space_context(fmus, {"error_at": 0.02})
+    context.step(0.0, [0.0, 0.0, 90.0, 0.0])
+    context.step(0.01, [0.0, 0.0, 90.0, 0.0])
+    with pytest.raises(ControllerFailure, match=r"fmi3DoStep returned Error \(FMU log: commanded error "
+                                                r"status at t = 0.02\) at t = 0.02 s"):
+        context.step(0.02, [0.0, 0.0, 90.0, 0.0])
+    gc.collect()
+    mark = len(events("cosim_space3"))
+    context.close()   # after fmi3Error the standard allows fmi3FreeInstance, not fmi3Terminate
+    gc.collect()
+    assert events("cosim_space3")[mark:] == ["freed"]
+    controller.close()
+
+    controller, context = space_context(fmus, {"stop_at": 0.01})
+    context.step(0.0, [0.0, 0.0, 90.0, 0.0])
+    with pytest.raises(ControllerFailure, match=r"asked to end the simulation .* at t = 0.01 s"):
+        context.step(0.01, [0.0, 0.0, 90.0, 0.0])
+    gc.collect()
+    mark = len(events("cosim_space3"))
+    context.close()
+    gc.collect()
+    assert events("cosim_space3")[mark:] == ["terminate", "freed"]
+    controller.close()
+
+
 def test_a_non_finite_command_is_a_controller_failure_naming_the_output(fmus):
     controller = FmuController(fmus["gain2"], gain_plan(fmus, {"nan_at": 0.02}), 100, {"nan_at": 0.02})
     context = controller.new_context([1.0, 1.0])
@@ -387,3 +419,7 @@ def test_the_controller_takes_only_the_plan_it_was_checked_with(fmus):
         FmuController(fmus["gain2"], plan, 120, {"k": 1.0})
     with pytest.raises(ValueError, match="parameters"):
         FmuController(fmus["gain2"], plan, 100, {"offset": 1.0})
+    controller = FmuController(fmus["gain2"], plan, 100, {"k": 1.0})
+    with pytest.raises(ValueError, match="3 initial inputs for the 2 inputs"):
+        controller.new_context([0.0, 0.0, 0.0])
+    controller.close()

@@ -17,7 +17,7 @@ references and value buffers prepared once); the setup calls go through FMPy's w
 import collections
 import ctypes
 import itertools
-import math
+from math import isfinite
 import os
 import shutil
 import tempfile
@@ -94,6 +94,9 @@ class FmuController:
         """
         if not self._folder.alive:
             raise RuntimeError(f"the controller for {self.plan.fmu_name} is closed")
+        inputs0 = [float(x) for x in inputs0]
+        if len(inputs0) != len(self.input_names):
+            raise ValueError(f"{len(inputs0)} initial inputs for the {len(self.input_names)} inputs {self.input_names}")
         context = FmuContext(self, inputs0, f"{self.plan.model_identifier}_{next(self._count)}")
         self._contexts.add(context)
         return context
@@ -135,52 +138,47 @@ class FmuContext:
         self._prepare(plan)
 
     def _prepare(self, plan):
-        inst = self._instance
+        """Buffers, value references and the C functions of the per-step path, made once."""
         fmi3 = plan.fmi_version == "3.0"
-        dll, component = inst.slave.dll, inst.slave.component
+        dll, component = self._instance.slave.dll, self._instance.slave.component
         self._component = component
-        # Inputs: one set call per type, values gathered from the inputs vector by position.
-        position = 0
-        sets = {}
+        # Inputs: one set call per type, the values gathered from the inputs vector by position.
+        groups, position = {}, 0
         for var in plan.inputs:
-            vrs, positions = sets.setdefault(var.type, ([], []))
+            vrs, positions = groups.setdefault(var.type, ([], []))
             vrs.append(var.value_reference)
             positions.extend(range(position, position + var.size))
             position += var.size
-        self._input_sets = []
-        for type_name, (vrs, positions) in sets.items():
-            fn = getattr(dll, ("fmi3Set" if fmi3 else "fmi2Set") + ("Real" if not fmi3 else type_name))
+        self._inputs = []
+        for type_name, (vrs, positions) in groups.items():
             buf = (_CTYPES[type_name] * len(positions))()
-            identity = positions == list(range(len(positions))) and len(sets) == 1
-            self._input_sets.append((fn, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), buf, len(positions),
-                                     None if identity else tuple(positions)))
-        # Outputs: whole variables read per type; commands picked from the buffers.
-        out_groups, picks = {}, []
-        for var in plan.outputs:
-            out_groups.setdefault(var.type, [])
-        buffers = {}
-        for type_name in out_groups:
-            vars_ = [v for v in plan.outputs if v.type == type_name]
-            n = sum(v.size for v in vars_)
-            buffers[type_name] = ((_CTYPES[type_name] * n)(),
-                                  (ctypes.c_uint * len(vars_))(*(v.value_reference for v in vars_)), len(vars_), n)
-        offsets = {}
-        for type_name in out_groups:
+            args = (component, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), buf) + ((len(positions),) if fmi3 else ())
+            whole = len(groups) == 1 and positions == list(range(len(positions)))
+            self._inputs.append((buf, None if whole else tuple(positions),
+                                 getattr(dll, f"fmi3Set{type_name}" if fmi3 else "fmi2SetReal"), args))
+        # Outputs: whole variables read per type; the commands picked from the buffers.
+        self._outputs, picks = [], {}
+        for type_name in dict.fromkeys(v.type for v in plan.outputs):
+            members = [(i, v) for i, v in enumerate(plan.outputs) if v.type == type_name]
+            n = sum(v.size for _, v in members)
+            buf = (_CTYPES[type_name] * n)()
             offset = 0
-            for v in plan.outputs:
-                if v.type == type_name:
-                    offsets[v.name] = offset
-                    offset += v.size
-        for index, element in plan.command_sources:
-            var = plan.outputs[index]
-            picks.append((buffers[var.type][0], offsets[var.name] + element))
-        self._output_sets = [(getattr(dll, ("fmi3Get" + type_name) if fmi3 else "fmi2GetReal"), vr, nvr, buf, n)
-                             for type_name, (buf, vr, nvr, n) in buffers.items()]
-        (self._b0, self._i0), (self._b1, self._i1), (self._b2, self._i2) = picks
+            for i, v in members:
+                picks[i] = (buf, offset)
+                offset += v.size
+            vrs = (ctypes.c_uint * len(members))(*(v.value_reference for _, v in members))
+            args = (component, vrs, len(members), buf) + ((n,) if fmi3 else ())
+            self._outputs.append((getattr(dll, f"fmi3Get{type_name}" if fmi3 else "fmi2GetReal"), args))
+        (self._b0, self._i0), (self._b1, self._i1), (self._b2, self._i2) = (
+            (picks[i][0], picks[i][1] + element) for i, element in plan.command_sources)
         self._labels = plan.command_labels
         self._fmi3 = fmi3
         self._do_step = dll.fmi3DoStep if fmi3 else dll.fmi2DoStep
-        self._flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()]
+        self._terminate = ctypes.c_bool()
+        # fmi3DoStep(noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation,
+        # earlyReturn, lastSuccessfulTime); fmi2DoStep(noSetFMUStatePriorToCurrentPoint).
+        self._step_tail = ((True, ctypes.c_bool(), self._terminate, ctypes.c_bool(), ctypes.c_double())
+                           if fmi3 else (1,))
 
     def step(self, t_s, inputs):
         """Inputs at ``t_s`` (``input_names`` order) -> the 3 commands (``COMMAND_NAMES`` order) held
@@ -192,67 +190,31 @@ class FmuContext:
             The FMU returned an error status (its message and log), asked to end the simulation, or
             gave a non-finite command.
         """
-        return self._step3(t_s, inputs) if self._fmi3 else self._step2(t_s, inputs)
-
-    def _set_inputs(self, inputs, fmi3):
-        for fn, vr, nvr, buf, n, positions in self._input_sets:
+        if self._instance.state != "running":
+            self._refuse_dead(t_s)
+        for buf, positions, fn, args in self._inputs:
             if positions is None:
                 buf[:] = inputs
             else:
                 for j, p in enumerate(positions):
                     buf[j] = inputs[p]
-            status = fn(self._component, vr, nvr, buf, n) if fmi3 else fn(self._component, vr, nvr, buf)
+            status = fn(*args)
             if status > 1:
-                return fn.__name__, status
-        return None
-
-    def _step2(self, t_s, inputs):
-        inst, component = self._instance, self._component
-        if inst.state != "running":
-            self._refuse_dead(t_s)
-        failed = self._set_inputs(inputs, False)
-        if failed is None:
-            status = self._do_step(component, t_s, self._dt, 1)
-            failed = ("fmi2DoStep", status) if status > 1 else None
-        if failed is None:
-            for fn, vr, nvr, buf, n in self._output_sets:
-                status = fn(component, vr, nvr, buf)
-                if status > 1:
-                    failed = ("fmi2GetReal", status)
-                    break
-        if failed is not None:
-            self._fail(t_s, *failed)
-        return self._commands(t_s)
-
-    def _step3(self, t_s, inputs):
-        inst, component = self._instance, self._component
-        if inst.state != "running":
-            self._refuse_dead(t_s)
-        failed = self._set_inputs(inputs, True)
-        if failed is None:
-            event, terminate, early, last = self._flags
-            status = self._do_step(component, t_s, self._dt, True, event, terminate, early, last)
+                self._fail(t_s, fn.__name__, status)
+        status = self._do_step(self._component, t_s, self._dt, *self._step_tail)
+        if status > 1:
+            self._fail(t_s, self._do_step.__name__, status)
+        if self._terminate.value:   # FMI 3.0: the FMU asks to end the simulation
+            self._instance.state = "stopped"
+            raise ControllerFailure(f"FMU {self._name}: asked to end the simulation (fmi3DoStep "
+                                    f"terminateSimulation){_log_tail(self._instance.messages)} at t = {t_s:.6g} s")
+        for fn, args in self._outputs:
+            status = fn(*args)
             if status > 1:
-                failed = ("fmi3DoStep", status)
-            elif terminate.value:
-                inst.state = "stopped"
-                raise ControllerFailure(f"FMU {self._name}: asked to end the simulation (fmi3DoStep "
-                                        f"terminateSimulation){_log_tail(inst.messages)} at t = {t_s:.6g} s")
-        if failed is None:
-            for fn, vr, nvr, buf, n in self._output_sets:
-                status = fn(component, vr, nvr, buf, n)
-                if status > 1:
-                    failed = (fn.__name__, status)
-                    break
-        if failed is not None:
-            self._fail(t_s, *failed)
-        return self._commands(t_s)
-
-    def _commands(self, t_s):
+                self._fail(t_s, fn.__name__, status)
         u = [self._b0[self._i0], self._b1[self._i1], self._b2[self._i2]]
-        if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(u[2])):
-            bad = ", ".join(f"{label} = {value!r}" for label, value in zip(self._labels, u)
-                            if not math.isfinite(value))
+        if not (isfinite(u[0]) and isfinite(u[1]) and isfinite(u[2])):
+            bad = ", ".join(f"{label} = {value!r}" for label, value in zip(self._labels, u) if not isfinite(value))
             self._instance.state = "stopped"
             raise ControllerFailure(f"FMU {self._name}: non-finite output {bad} at t = {t_s:.6g} s")
         return u
@@ -345,13 +307,9 @@ class _Instance:
         slave.exitInitializationMode()
 
     def _set_inputs0(self, inputs0, setter):
-        inputs0 = list(inputs0)
-        if len(inputs0) != len(self.plan.input_names):
-            raise ValueError(f"{len(inputs0)} initial inputs for the {len(self.plan.input_names)} "
-                             f"inputs {self.plan.input_names}")
         position = 0
         for var in self.plan.inputs:
-            setter([var.value_reference], [float(x) for x in inputs0[position:position + var.size]], var.type)
+            setter([var.value_reference], inputs0[position:position + var.size], var.type)
             position += var.size
 
     def free(self):
