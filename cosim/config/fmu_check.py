@@ -209,7 +209,6 @@ def check_fmu_controller(source, fmu_path, inputs, outputs, parameters, rate_hz)
             structural[var.valueReference] = parameters[name]
         planned_parameters.append(FmuVariable(var.name, var.valueReference, var.type, shape, var.causality))
 
-
     real_types = REAL_TYPES[version]
     type_words = "Real (FMI 2.0)" if version == "2.0" else "Float64 or Float32 (FMI 3.0)"
 
@@ -233,9 +232,10 @@ def check_fmu_controller(source, fmu_path, inputs, outputs, parameters, rate_hz)
             given = _nested_shape(signals)
             flat = _flatten(signals)
             if given is None or given != shape:
+                got = ("ragged rows" if given is None else f"{len(flat)} signals" if len(shape) == len(given) == 1
+                       else f"shape {_fmt_shape(given)}")
                 refuse(f"FMU input {name!r} is an array of shape {_fmt_shape(shape)} "
-                       f"({math.prod(shape)} values); the list gives "
-                       + (f"shape {_fmt_shape(given)}" if given is not None else "ragged rows"), key)
+                       f"({math.prod(shape)} values); the list gives {got}", key)
             if not all(isinstance(s, str) for s in flat):
                 refuse(f"FMU input {name!r}: every entry must be a signal name", key)
         else:

@@ -6,9 +6,10 @@ the FMU once into a temporary folder; each flight (:meth:`FmuController.new_cont
 it, sets the scenario's parameters, initializes it with the first inputs and then steps it once per
 controller period: set inputs, ``doStep(t, 1 / rate_hz)``, get outputs (FMI's co-simulation cycle).
 
-Every instance is freed exactly once: by :meth:`close`, or when its context is garbage-collected
-unclosed; the extracted folder goes when the controller is closed or collected and no context
-needs it any more (``weakref.finalize``, which also runs at interpreter exit).
+Every instance is freed exactly once: by :meth:`FmuContext.close`, or when its context is
+garbage-collected unclosed (an instance that returned ``fmi*Fatal`` is abandoned instead: the
+standard allows no further call to it). The extracted folder goes when the controller is closed,
+or collected once no context needs it (``weakref.finalize``, which also runs at interpreter exit).
 
 The per-step path calls the FMU's C functions directly (ctypes function pointers FMPy loaded, value
 references and value buffers prepared once); the setup calls go through FMPy's wrappers.
@@ -25,17 +26,15 @@ import weakref
 from pathlib import Path
 
 import fmpy
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi3 import FMU3Slave
 
 from cosim.infra.errors import ControllerFailure
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
-_CTYPES = {"Real": ctypes.c_double, "Float64": ctypes.c_double, "Float32": ctypes.c_float,
-           "Integer": ctypes.c_int, "Enumeration": ctypes.c_int, "Boolean": ctypes.c_int,
-           "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16,
-           "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32,
-           "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64}
+#: The C type of the inputs' and outputs' values (fmi2Real, fmi3Float64, fmi3Float32).
+_CTYPES = {"Real": ctypes.c_double, "Float64": ctypes.c_double, "Float32": ctypes.c_float}
 _FMI2_SETTER = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
                 "Boolean": "setBoolean"}
 
@@ -279,8 +278,8 @@ class _Instance:
         slave.instantiate(callbacks=callbacks, loggingOn=True)
         self.state = "instantiated"
         slave.setupExperiment(startTime=0.0)
-        for var, values in parameters:
-            getattr(slave, _FMI2_SETTER[var.type])([var.value_reference] * len(values), values)
+        for var, values in parameters:   # FMI 2.0 variables are scalars: one value each
+            getattr(slave, _FMI2_SETTER[var.type])([var.value_reference], values)
         slave.enterInitializationMode()
         self._set_inputs0(inputs0, lambda vrs, values, type_name: slave.setReal(vrs, values))
         slave.exitInitializationMode()
@@ -317,7 +316,10 @@ class _Instance:
         state, self.state = self.state, "closed"
         slave = self.slave
         try:
-            if slave is None or state in ("closed", "new", "fatal"):
+            if slave is None or state in ("closed", "fatal"):
+                return
+            if state == "new":          # loaded, never instantiated
+                slave.freeLibrary()
                 return
             if state in ("running", "stopped"):
                 try:
@@ -362,7 +364,7 @@ def _flatten(value):
 
 
 def _log_tail(messages):
-    """The FMU's last log messages, worst status first, as ``" (FMU log: ...)"``; empty when none."""
+    """The FMU's last (up to 3) log messages of the worst status logged, as ``" (FMU log: ...)"``."""
     if not messages:
         return ""
     worst = max(status for status, _ in messages)
@@ -371,8 +373,6 @@ def _log_tail(messages):
 
 
 def _describe(exc, messages):
-    from fmpy.fmi1 import FMICallException
-
     if isinstance(exc, FMICallException):
         label = _STATUS[exc.status] if 0 <= exc.status < 6 else exc.status
         return f"{exc.function} returned {label}{_log_tail(messages)}"
@@ -384,7 +384,9 @@ class _Fmi2Log:
 
     FMI 2.0's logger is variadic (printf-style); FMPy's native proxy formats the message and calls
     one Python function, kept in a single global of its library, so this one function serves every
-    instance, told apart by the ``componentEnvironment`` each was instantiated with.
+    instance, told apart by the ``componentEnvironment`` each was instantiated with. (Whoever calls
+    the proxy last in the process owns that global: FMU 2.0 instances FMPy makes with its default
+    callbacks then print through here, as FMPy would.)
     """
 
     _queues = {}
