@@ -5,12 +5,17 @@ model-exchange-only one) with pythonfmu3: real FMUs with the real FMI binaries t
 loaded by FMPy like any other. Their Python slaves run in the test's own interpreter, so a slave's
 module-level ``EVENTS`` list shows what the FMI calls did (``terminate``, the instance freed).
 
+One FMI 3.0 FMU is written in C and compiled with gcc against the FMI 3.0 headers FMPy ships
+(pythonfmu3 has no Float32 variables): Float32 and Float64 variables and a genuine fmi3Error from C.
+
 A few refusals need an FMU no exporter writes on purpose; they are made from a built FMU by
 rewriting its archive, and say so: a Windows-only copy (its Linux binary left out) and an FMI 1.0
 model description.
 """
 
 import importlib
+import re
+import subprocess
 import sys
 import textwrap
 import zipfile
@@ -276,3 +281,165 @@ def fmi1_fmu(dest, name="old_gain"):
     with zipfile.ZipFile(dest, "w") as out:
         out.writestr("modelDescription.xml", _FMI1_DESCRIPTION.format(name=name))
     return dest
+
+
+_C_LAG32 = r"""
+/* CLag32: y32 = gain32 * u32 (Float32), y64 = Euler integral of u64 (x += u64 dt in the step),
+   yt = the communication point the step started from. Returns fmi3Error, logged, when u64 > 1e6. */
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi3Functions.h"
+
+typedef struct {
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+    fmi3Float32 gain32, u32, y32;
+    fmi3Float64 u64, y64, x, yt, time;
+} Lag;
+
+const char* fmi3GetVersion(void) { return fmi3Version; }
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String resources,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+    const fmi3ValueReference required[], size_t nRequired, fmi3InstanceEnvironment env,
+    fmi3LogMessageCallback log, fmi3IntermediateUpdateCallback update) {
+    Lag *c = calloc(1, sizeof(Lag));
+    c->env = env;
+    c->log = log;
+    c->gain32 = 2.0f;
+    return c;
+}
+
+void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+    fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    ((Lag*)instance)->time = startTime;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { return fmi3OK; }
+
+fmi3Status fmi3Terminate(fmi3Instance instance) { return fmi3OK; }
+
+fmi3Status fmi3SetFloat32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float32 values[], size_t nValues) {
+    Lag *c = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == 1) c->gain32 = values[i];
+        else if (vr[i] == 2) c->u32 = values[i];
+        else return fmi3Error;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues) {
+    Lag *c = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == 3) c->u64 = values[i];
+        else return fmi3Error;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetFloat32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Float32 values[], size_t nValues) {
+    Lag *c = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == 1) values[i] = c->gain32;
+        else if (vr[i] == 2) values[i] = c->u32;
+        else if (vr[i] == 4) values[i] = c->y32;
+        else return fmi3Error;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Float64 values[], size_t nValues) {
+    Lag *c = instance;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == 0) values[i] = c->time;
+        else if (vr[i] == 3) values[i] = c->u64;
+        else if (vr[i] == 5) values[i] = c->y64;
+        else if (vr[i] == 6) values[i] = c->yt;
+        else return fmi3Error;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetPrior,
+    fmi3Boolean* eventHandlingNeeded, fmi3Boolean* terminateSimulation, fmi3Boolean* earlyReturn,
+    fmi3Float64* lastSuccessfulTime) {
+    Lag *c = instance;
+    *eventHandlingNeeded = fmi3False;
+    *terminateSimulation = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = t;
+    if (c->u64 > 1e6) {
+        char message[128];
+        snprintf(message, sizeof message, "u64 = %g is too large", c->u64);
+        if (c->log) c->log(c->env, fmi3Error, "logStatusError", message);
+        return fmi3Error;
+    }
+    c->x += c->u64 * h;
+    c->y64 = c->x;
+    c->y32 = c->gain32 * c->u32;
+    c->yt = t;
+    c->time = t + h;
+    *lastSuccessfulTime = c->time;
+    return fmi3OK;
+}
+"""
+
+_C_LAG32_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="CLag32" instantiationToken="{5b1e0b6c-4a0e-4c1e-9d7a-1f3c0a9e3232}">
+  <CoSimulation modelIdentifier="CLag32" canHandleVariableCommunicationStepSize="true"/>
+  <LogCategories><Category name="logStatusError"/></LogCategories>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float32 name="gain32" valueReference="1" causality="parameter" variability="fixed" start="2"/>
+    <Float32 name="u32" valueReference="2" causality="input" start="0"/>
+    <Float64 name="u64" valueReference="3" causality="input" start="0"/>
+    <Float32 name="y32" valueReference="4" causality="output"/>
+    <Float64 name="y64" valueReference="5" causality="output"/>
+    <Float64 name="yt" valueReference="6" causality="output"/>
+  </ModelVariables>
+  <ModelStructure>
+    <Output valueReference="4"/>
+    <Output valueReference="5"/>
+    <Output valueReference="6"/>
+    <InitialUnknown valueReference="4"/>
+    <InitialUnknown valueReference="5"/>
+    <InitialUnknown valueReference="6"/>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def build_c_lag32(folder):
+    """The C FMI 3.0 FMU CLag32.fmu, compiled here with gcc.
+
+    The FMI 3.0 API has some 80 functions and an importer looks every one of them up; the ones this
+    model does not implement are compiled as stubs that return fmi3Error (their names are read from
+    the standard's header, their signatures do not matter to a lookup and they are never called).
+    """
+    import fmpy
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    headers = Path(fmpy.__file__).parent / "c-code"
+    (folder / "lag32.c").write_text(_C_LAG32, encoding="utf-8")
+    declared = re.findall(r"FMI3_Export\s+\w+TYPE\s+(fmi3\w+)\s*;", (headers / "fmi3Functions.h").read_text())
+    implemented = set(re.findall(r"^\S.*?\b(fmi3\w+)\(", _C_LAG32, re.MULTILINE))
+    stubs = "".join(f"int {name}(void) {{ return 3; }}\n" for name in declared if name not in implemented)
+    (folder / "stubs.c").write_text(stubs, encoding="utf-8")
+    binary = folder / "CLag32.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", "-o", str(binary),
+                    str(folder / "lag32.c"), str(folder / "stubs.c")], check=True, capture_output=True, text=True)
+    fmu = folder / "CLag32.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as out:
+        out.writestr("modelDescription.xml", _C_LAG32_DESCRIPTION)
+        out.write(binary, f"binaries/{fmpy.platform_tuple}/CLag32.so")
+        out.write(folder / "lag32.c", "sources/lag32.c")
+    return fmu

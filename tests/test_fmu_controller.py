@@ -1,8 +1,8 @@
 """The FMU controller kind: FMI 2.0 and 3.0 co-simulation FMUs checked, stepped and freed.
 
 Every FMU flown here is built inside the test session (tests/fmu_builders.py: pythonfmu for FMI 2.0,
-pythonfmu3 for FMI 3.0 with array variables and a structural parameter) and loaded by FMPy through
-the FMI binaries those packages ship. The FMUs' Python slaves run in this interpreter, so their
+pythonfmu3 for FMI 3.0 with array variables and a structural parameter, gcc for a C FMI 3.0 FMU with
+Float32 variables) and loaded by FMPy through the FMI binaries those packages ship or gcc made. The FMUs' Python slaves run in this interpreter, so their
 module-level ``EVENTS`` lists show what the FMI calls did.
 """
 
@@ -35,7 +35,8 @@ def fmus(tmp_path_factory):
     f = {"gain2": builders.build_gain2(root / "gain2"),
          "space3": builders.build_space3(root / "space3"),
          "me3": builders.build_me3(root / "me3"),
-         "fixed2": builders.build_gain2(root / "fixed2", module="cosim_gain2_fixed", fixed_step_s=0.01)}
+         "fixed2": builders.build_gain2(root / "fixed2", module="cosim_gain2_fixed", fixed_step_s=0.01),
+         "c32": builders.build_c_lag32(root / "c32")}
     f["win2"] = builders.without_platform(f["gain2"], root / "WinOnly2.fmu", "linux64")
     f["win3"] = builders.without_platform(f["space3"], root / "WinOnly3.fmu", "x86_64-linux")
     f["fmi1"] = builders.fmi1_fmu(root / "Old1.fmu")
@@ -141,6 +142,40 @@ def test_the_fmi3_array_fmu_flies_its_matrix_law(fmus):
     np.testing.assert_allclose(u[:, 0], y[:, 0], rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(u[:, 1], y[:, 2], rtol=1e-14, atol=1e-14)   # Y2[1][0] = y[2]
     np.testing.assert_allclose(u[:, 2], rows[:, :3].sum(axis=1), rtol=1e-14)
+    controller.close()
+
+
+C32_IN = {"u32": "q_rad_s", "u64": "vtas_error_mps"}
+C32_OUT = dict(zip(COMMANDS, ("y32", "y64", "yt")))
+
+
+def test_the_c_fmu_flies_float32_and_float64_variables(fmus):
+    plan = check_fmu_controller(SOURCE, fmus["c32"], C32_IN, C32_OUT, {"gain32": 1.5}, 120)
+    assert [v.type for v in plan.inputs] == ["Float32", "Float64"]
+    controller = FmuController(fmus["c32"], plan, 120, {"gain32": 1.5})
+
+    def inputs(t):
+        return [0.1 * math.sin(t), 2.0 - t]
+
+    u = fly(controller, inputs, 240)
+    t = np.arange(240) / 120
+    # Float32 through and through: the input and the product are rounded to float32, exactly.
+    np.testing.assert_array_equal(u[:, 0], np.float32(1.5) * (0.1 * np.sin(t)).astype(np.float32))
+    np.testing.assert_array_equal(u[:, 1], np.cumsum((2.0 - t) * (1 / 120)))  # the same sums in order
+    np.testing.assert_array_equal(u[:, 2], t)
+    controller.close()
+
+
+def test_an_error_status_from_c_is_a_controller_failure_with_its_log(fmus):
+    plan = check_fmu_controller(SOURCE, fmus["c32"], C32_IN, C32_OUT, {}, 120)
+    controller = FmuController(fmus["c32"], plan, 120, {})
+    context = controller.new_context([0.0, 0.0])
+    context.step(0.0, [0.0, 5.0])
+    with pytest.raises(ControllerFailure, match=r"^FMU CLag32.fmu: fmi3DoStep returned Error "
+                                                r"\(FMU log: u64 = 2e\+06 is too large\) at t = 0.00833333 s$"):
+        context.step(1 / 120, [0.0, 2e6])
+    context.close()
+    context.close()
     controller.close()
 
 
@@ -267,6 +302,10 @@ REFUSALS = [
      ["'m'", "UInt64", "not an integer"]),
     ("structural parameter below zero", "space3", S, SPACE_OUT, {"m": -1}, 120, "controller.parameters.m",
      ["'m'", "outside its range"]),
+    ("Float32 parameter beyond its range", "c32", C32_IN, C32_OUT, {"gain32": 1e39}, 120,
+     "controller.parameters.gain32", ["'gain32'", "Float32", "beyond its range"]),
+    ("Float32 input given a list", "c32", {**C32_IN, "u32": ["q_rad_s"]}, C32_OUT, {}, 120,
+     "controller.inputs.u32", ["'u32'", "scalar"]),
     ("FMI 3.0 Boolean given a number", "space3", S, SPACE_OUT, {"flag": 0}, 120, "controller.parameters.flag",
      ["'flag'", "Boolean"]),
 ]
