@@ -9,6 +9,7 @@ module-level ``EVENTS`` lists show what the FMI calls did.
 import gc
 import math
 import os
+import sys
 import zipfile
 from pathlib import Path
 
@@ -209,8 +210,16 @@ def test_two_flights_get_two_fresh_instances(fmus):
     second = controller.new_context([0.0, 1.0])
     assert second.step(0.0, [0.0, 1.0])[1] == pytest.approx(0.01, rel=1e-15)   # its own integrator
     assert first.step(0.1, [0.0, 1.0])[1] == pytest.approx(0.11, rel=1e-14)
+    inside = str(controller._folder.path)
+
+    def entries():
+        return sum(1 for p in sys.path if p.startswith(inside))
+
+    assert entries() == 2          # pythonfmu puts the resources folder on sys.path per instance
     first.close()
+    assert entries() == 1          # the one the second instance still flies with stays
     second.close()
+    assert entries() == 0
     controller.close()
 
 
@@ -417,6 +426,7 @@ def test_close_terminates_and_frees_once_and_removes_the_extracted_fmu(fmus):
         context.step(0.01, [0.0, 0.0])
     controller.close()
     assert not folder.exists()
+    assert not [p for p in sys.path if str(folder) in p]   # pythonfmu's sys.path entry went with it
     controller.close()
     with pytest.raises(RuntimeError, match="closed"):
         controller.new_context([0.0, 0.0])

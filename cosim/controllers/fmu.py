@@ -21,6 +21,7 @@ import itertools
 from math import isfinite
 import os
 import shutil
+import sys
 import tempfile
 import weakref
 from pathlib import Path
@@ -250,6 +251,7 @@ class _Instance:
         self.state = "new"
         self.slave = None
         self._env = None
+        self._path_entries = []
 
     def start(self, parameters, inputs0):
         plan = self.plan
@@ -260,11 +262,23 @@ class _Instance:
             self.slave = (FMU2Slave if plan.fmi_version == "2.0" else FMU3Slave)(**kwargs)
         finally:
             os.chdir(cwd)
-        if plan.fmi_version == "2.0":
-            self._start2(parameters, inputs0)
-        else:
-            self._start3(parameters, inputs0)
+        before = self._entries_inside()
+        try:
+            if plan.fmi_version == "2.0":
+                self._start2(parameters, inputs0)
+            else:
+                self._start3(parameters, inputs0)
+        finally:
+            added = self._entries_inside()
+            for entry in before:
+                if entry in added:
+                    added.remove(entry)
+            self._path_entries = added
         self.state = "running"
+
+    def _entries_inside(self):
+        inside = str(self.folder.path)
+        return [p for p in sys.path if isinstance(p, str) and p.startswith(inside)]
 
     def _start2(self, parameters, inputs0):
         slave = self.slave
@@ -335,6 +349,13 @@ class _Instance:
             if self._env is not None:
                 _Fmi2Log.unregister(self._env)
                 self._env = None
+            # An FMU that embeds Python (pythonfmu) puts its resources folder on this process's
+            # sys.path at every instantiation and leaves it there: a campaign's worker would gather
+            # one entry per flight. The instance is gone, so the entries it added go too.
+            for entry in self._path_entries:
+                if entry in sys.path:
+                    sys.path.remove(entry)
+            self._path_entries = []
 
 
 def _set3(slave, var, values):
