@@ -73,6 +73,8 @@ class {cls}(Fmi2Slave):
         self.register_variable(Real("y_time", causality=Fmi2Causality.output))
         self.register_variable(Integer("i_out", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete))
         self.register_variable(Real("x_state", causality=Fmi2Causality.local))
+        # FMI 2.0 has no arrays: exporters flatten them into scalars named like this one.
+        self.register_variable(Real("yv[1]", causality=Fmi2Causality.output, getter=lambda: 10.0 * self.y_gain))
 
     def exit_initialization_mode(self):
         EVENTS.append(("init", self.k, self.offset, self.count, self.enabled, self.u_a, self.u_b))

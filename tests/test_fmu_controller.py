@@ -126,6 +126,15 @@ def test_the_fmi2_gain_fmu_flies_the_numbers_its_law_gives(fmus):
     controller.close()
 
 
+def test_an_fmi2_scalar_named_like_an_array_element_is_taken_by_its_name(fmus):
+    plan = gain_plan(fmus, {"k": 2.0}, outputs={**GAIN_OUT, "epr_cmd": "yv[1]"})
+    assert plan.outputs[-1].name == "yv[1]" and plan.command_sources[-1] == (2, 0)
+    controller = FmuController(fmus["gain2"], plan, 100, {"k": 2.0})
+    u = fly(controller, lambda t: [0.25, 0.0], 2)
+    np.testing.assert_array_equal(u[:, 2], [5.0, 5.0])
+    controller.close()
+
+
 def test_the_fmi3_array_fmu_flies_its_matrix_law(fmus):
     K = [[0.5, -1.0, 2.0], [1.5, 0.25, -0.75], [3.0, 0.0, 1.0]]
     plan = check_fmu_controller(SOURCE, fmus["space3"], SPACE_IN, SPACE_OUT, {"K": K, "flag": True}, 120)
