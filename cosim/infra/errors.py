@@ -69,8 +69,10 @@ class PlantFailure(RuntimeError):
 
 
 class ControllerFailure(RuntimeError):
-    """A controller failed during a run: an FMU returned an error status, a user's class raised or
-    returned commands of the wrong shape (a run outcome, "failed", with the data kept; not a bug).
+    """The controller failed during a run (an FMU returned an error status, or non-finite commands).
+
+    A run outcome like :class:`PlantFailure`: the loop ends the run as failed with this message and
+    keeps the data recorded so far.
     """
 
 
