@@ -57,12 +57,17 @@ def _structure_rows(model, coords, dp, data):
     rows = []
     m = dp.B.shape[1]
     G = data["G"]
+    w_sqrt = np.diag(coords.T_u)
+    if "allocation_weights" in data:
+        rows.append(_row("allocation", "allocation weights W on [elevator, stabilizer], u = W^1/2 u~", "W = I",
+                         np.asarray(data["allocation_weights"]), None, None,
+                         "every printed figure is for W = I; a NO below may come from the weighting alone"))
     rows.append(_row("B2B2T", "B2 B2^T = I (l = 1 channel: q, scaled)", np.eye(dp.l), dp.B2 @ dp.B2.T, 1e-12,
                      _close(dp.B2 @ dp.B2.T, np.eye(dp.l), 1e-12), "q is moved last and scaled by 1/||B_q||"))
     if "G" in pr:
         rows.append(_row("G", "G (16) on y = [x_r, q, V, theta]", pr["G"], G @ coords.T_y, PRINT_TOL,
                          _close(G @ coords.T_y, np.atleast_2d(pr["G"]), PRINT_TOL), "G = 1/||B_q|| on the q output"))
-    E_pr = model.E @ np.linalg.inv(coords.T_y)
+    E_pr = model.E @ np.linalg.inv(coords.T_y) / w_sqrt[:, None]       # for the design inputs u~ (W = I: as printed)
     CB = dp.C @ dp.B
     # Both E and B_p carry four printed decimals: |d(ECB)_ij| <= 5e-5 (sum_k |CB_kj| + sum_k |E_ik|).
     tol_ecb = float(PRINT_TOL * (np.abs(CB).sum(axis=0).max() + np.abs(E_pr).sum(axis=1).max()))

@@ -6,8 +6,15 @@ theta_rad]``, ``u_phys = [elevator_rad, stabilizer_rad]``. The paper's Section 2
 states to carry the dominant control action, scaled so that ``B2 B2ᵀ = I_l``. Here those are the
 ``l`` states whose rows of ``B`` have the largest norm (for the B747: pitch rate, ``||B_q|| = 1.49``
 against ``||B_V|| = 0.18``, ``||B_alpha|| = 0.09``), moved to the end and scaled by
-``(B2 B2ᵀ)^(-1/2)``. Outputs and inputs are not changed (``T_y = I``, ``T_u = I``), so the paper's
-printed ``G`` and ``E`` (which act on the unscaled ``y``) apply as printed.
+``(B2 B2ᵀ)^(-1/2)``. Outputs are not changed (``T_y = I``), so the paper's printed ``G`` and ``E``
+(which act on the unscaled ``y``) apply as printed.
+
+Inputs are not changed either (``T_u = I``) unless the allocation is weighted: with
+``W = diag(w_elevator, w_stabilizer) > 0`` the design inputs are ``ũ`` with ``u_phys = W^(1/2) ũ``
+(``T_u = W^(1/2)``), the design ``B`` is ``B W^(1/2)``, and the channel choice and scaling above are
+made on that weighted ``B``, so that the fixed allocation (6) ``B2 B2ᵀ = I`` holds for ``ũ``. The
+allocation ``u_phys = T_u B2ᵀ v`` then sends a share ``w_i B_qi`` of the virtual control to surface
+``i`` (for ``l = 1``): a small ``w_stabilizer`` keeps the slow stabilizer out of the fast loop.
 """
 
 from dataclasses import dataclass
@@ -250,21 +257,34 @@ def _inv_sqrt_spd(M):
     return V @ np.diag(1.0 / np.sqrt(w)) @ V.T
 
 
-def design_coordinates(model, plant):
+def design_coordinates(model, plant, allocation_weights=None):
     """The state permutation and scaling that make ``B2 B2ᵀ = I_l`` with ``B2`` the last ``l`` rows.
 
     The ``l`` channel states are the ones whose rows of ``B`` have the largest norm: the paper
     assumes ``||B1|| << ||B2||`` (Section 2, after (4)), i.e. the control acts predominantly there.
+
+    Parameters
+    ----------
+    model : DesignModel
+    plant : AugmentedPlant
+    allocation_weights : sequence of float, optional
+        ``[w_i]`` per surface input (``model.surface_inputs`` order), each > 0 (checked by the caller,
+        :func:`cosim.design.weights.normalise_allocation_weights`): ``u_phys = W^(1/2) ũ``, and the
+        coordinates are chosen on the weighted ``B W^(1/2)``. None is ``W = I`` (the paper's case).
     """
     source = model.source
     n, l = plant.A.shape[0], model.l
-    row_norms = np.linalg.norm(plant.B, axis=1)
+    m = plant.B.shape[1]
+    # Elementwise, so that W = I multiplies by 1.0 (exact: the unweighted coordinates bit for bit).
+    w_sqrt = np.ones(m) if allocation_weights is None else np.sqrt(np.asarray(allocation_weights, dtype=float))
+    B_w = plant.B * w_sqrt[None, :]
+    row_norms = np.linalg.norm(B_w, axis=1)
     channel = [int(i) for i in np.argsort(-row_norms, kind="stable")[:l]]
     channel.sort()
     others = [i for i in range(n) if i not in channel]
     order = others + channel
     P = np.eye(n)[order]
-    B2_raw = (P @ plant.B)[n - l:]
+    B2_raw = (P @ B_w)[n - l:]
     gram = B2_raw @ B2_raw.T
     if numerical_rank(B2_raw) < l:
         raise DesignModelError(source, "plant.B_p", f"the {l} dominant rows of B have rank < l; B2 B2ᵀ = I is impossible")
@@ -278,8 +298,7 @@ def design_coordinates(model, plant):
     else:
         design_names += [f"{names[i]}_scaled" for i in channel]
     p = plant.C.shape[0]
-    m = plant.B.shape[1]
-    return DesignCoordinates(T_x=T_x, T_y=np.eye(p), T_u=np.eye(m), channel_states=tuple(names[i] for i in channel),
+    return DesignCoordinates(T_x=T_x, T_y=np.eye(p), T_u=np.diag(w_sqrt), channel_states=tuple(names[i] for i in channel),
                              order=tuple(order), state_names=tuple(design_names), output_names=tuple(model.output_names))
 
 

@@ -13,6 +13,7 @@ from cosim.design.compare import comparison_rows
 from cosim.design.model import DEFAULT_MODEL_PATH, PAPER_F_READING, augment, design_coordinates, load_design_model, printed_F_readings, to_design
 from cosim.design.robustness import adaptive_gains, closed_loop, gamma_a, gamma_2, lambda_0_single_failure
 from cosim.design.uio import build_observer, gain_G, normalise_E
+from cosim.design.weights import normalise_allocation_weights
 from cosim.infra.errors import DesignModelError
 from cosim.infra.provenance import hash_file, stamp
 
@@ -34,12 +35,12 @@ def _L_r(dp, G, F):
     return -np.linalg.inv(dp.C_c @ np.linalg.solve(Acl, dp.B_v))
 
 
-#: In-process results keyed by (gains, model file, its SHA-256): campaigns build the same design
-#: for every run, and the synthesis is about a second of SDP solves.
+#: In-process results keyed by (gains, model file, its SHA-256, allocation weights): campaigns build
+#: the same design for every run, and the synthesis is about a second of SDP solves.
 _CACHE = {}
 
 
-def build_design(gains="paper", model_path=None, use_cache=True):
+def build_design(gains="paper", model_path=None, allocation_weights=None, use_cache=True):
     """Run the design pipeline and return a :class:`Design` (a fresh copy on every call).
 
     Parameters
@@ -50,11 +51,21 @@ def build_design(gains="paper", model_path=None, use_cache=True):
         problem (37), (41), (42), (43) with the printed E normalised to ``E C B = I``.
     model_path : path-like, optional
         Design-model TOML; defaults to ``aircraft/b747_ftc/design_model.toml``.
+    allocation_weights : sequence of two floats, optional
+        ``[w_elevator, w_stabilizer] > 0``: the design is made on the input-weighted ``B W^(1/2)``
+        (``u_phys = W^(1/2) ũ``, recorded as ``coordinates.T_u``), so that the fixed allocation
+        ``B2 B2ᵀ = I`` holds for ``ũ``; every figure is computed for that model and the artifact
+        records ``allocation_weights``. None or ``[1, 1]`` is the paper's ``W = I`` and gives the
+        unweighted artifact exactly (no ``allocation_weights`` key). Refused with ``gains="paper"``
+        (:data:`cosim.design.weights.PAPER_REFUSAL`).
     use_cache : bool
-        Reuse an earlier result for the same gains and byte-identical model file in this process.
+        Reuse an earlier result for the same gains, weights and byte-identical model file in this
+        process (:func:`cosim.design.weights.design_key` names it).
 
     Raises
     ------
+    InputError
+        Bad allocation weights, or paper gains with ``W != I``.
     DesignModelError
         Malformed design-model data or a violated assumption A1-A3.
     lmi.SynthesisError
@@ -63,23 +74,25 @@ def build_design(gains="paper", model_path=None, use_cache=True):
     if gains not in GAIN_SETS:
         raise ValueError(f"gains must be one of {GAIN_SETS}, got {gains!r}")
     path = Path(model_path) if model_path is not None else DEFAULT_MODEL_PATH
+    weights = normalise_allocation_weights(allocation_weights, gains=gains, source=path, key="allocation_weights")
     key = None
     if use_cache and path.is_file():
-        key = (gains, str(path.resolve()), hash_file(path))
+        key = (gains, str(path.resolve()), hash_file(path), weights)
         if key in _CACHE:
             return copy.deepcopy(_CACHE[key])
-    design = _build(gains, path)
+    design = _build(gains, path, weights)
     if key is not None:
         _CACHE[key] = copy.deepcopy(design)
     return design
 
 
-def _build(gains, model_path):
+def _build(gains, model_path, weights=None):
     """The design of one gain set from the design model file: coordinates, G, E, the gains, the
-    observer, the robustness figures and the comparison with the paper's printed figures."""
+    observer, the robustness figures and the comparison with the paper's printed figures.
+    ``weights``: normalised allocation weights (None for ``W = I``)."""
     model = load_design_model(model_path)
     phys = augment(model)
-    coords = design_coordinates(model, phys)
+    coords = design_coordinates(model, phys, weights)
     dp = to_design(phys, coords, model.A_delta, model.l)
     assumptions, inv_zeros = check_assumptions(dp, model.source)
     m, l = dp.B.shape[1], dp.l
@@ -87,9 +100,13 @@ def _build(gains, model_path):
 
     G = gain_G(dp.B2, dp.C, dp.B)
     E_printed = model.E @ np.linalg.inv(coords.T_y)
-    ecb_error = float(np.abs(E_printed @ dp.C @ dp.B - np.eye(m)).max())
+    # The printed E is checked against the unweighted inputs it was printed for; for the weighted
+    # inputs u~ = W^(-1/2) u it becomes W^(-1/2) E (same output combination, E C B W^(1/2) ~ I).
+    w_sqrt = np.diag(coords.T_u)
+    ecb_error = float(np.abs(E_printed @ dp.C @ (dp.B / w_sqrt[None, :]) - np.eye(m)).max())
     if ecb_error > ECB_MAX_ERROR:
         raise DesignModelError(model.source, "observer.E", f"E C B differs from I by {ecb_error:.3g} (> {ECB_MAX_ERROR:g})")
+    E_printed = E_printed / w_sqrt[:, None]
     E_norm = normalise_E(E_printed, dp.C, dp.B)
     Q = Ti.T @ model.Q @ Ti                       # x_physᵀ Q x_phys = x_designᵀ Q_design x_design
     R = model.R
@@ -130,6 +147,8 @@ def _build(gains, model_path):
         "lqr": {"K": K_lqr, "source": "control.lqr(A, B_v, Q, R), design coordinates, v = -K x"},
         **_model_record(model, coords, dp, adaptive),
     }
+    if weights is not None:
+        data["allocation_weights"] = list(weights)
     table = comparison_rows(model, coords, dp, data, synthesis)
     return Design(data=data, table=table)
 
