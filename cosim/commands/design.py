@@ -1,4 +1,8 @@
-"""``python -m cosim design``: run the offline design, write the artifact, print paper vs computed."""
+"""``python -m cosim design``: run the offline design, write the artifact, print paper vs computed.
+
+``--law ism_uio`` (default): the paper's ISM/UIO design (JSON artifact). ``--law lqr``: the LQR servo
+baseline, written as a ``statespace`` system file (TOML).
+"""
 
 import sys
 from pathlib import Path
@@ -6,40 +10,92 @@ from pathlib import Path
 from cosim import PROJECT_ROOT
 
 DEFAULT_OUT = PROJECT_ROOT / "reports" / "design.json"
+DEFAULT_LQR_OUT = PROJECT_ROOT / "reports" / "lqr_servo.toml"
+LAWS = ("ism_uio", "lqr")
 
 
 def add_arguments(parser):
-    parser.add_argument("--gains", choices=("paper", "synthesized"), default="paper",
-                        help="gain set written to the artifact: the paper's printed F and E, or the LMI synthesis "
-                             "(default: paper); the table always shows both")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"artifact JSON (default: {DEFAULT_OUT})")
+    parser.add_argument("--law", choices=LAWS, default="ism_uio",
+                        help="ism_uio: the paper's law (JSON design artifact); lqr: the LQR servo baseline with FPA and "
+                             "airspeed integral action (a statespace system file, TOML). Default: ism_uio")
+    parser.add_argument("--gains", choices=("paper", "synthesized"), default=None,
+                        help="ism_uio gain set written to the artifact: the paper's printed F and E, or the LMI synthesis "
+                             "(default: paper, or synthesized with --allocation-weights); the table always shows both")
+    parser.add_argument("--allocation-weights", nargs=2, type=float, default=None, metavar=("WE", "WS"),
+                        help="ism_uio: weighted fixed allocation, u = W^1/2 u~ with W = diag(WE, WS) > 0 on "
+                             "[elevator, stabilizer]; every figure is designed for the weighted inputs (1 1: the paper's)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help=f"output file (default: {DEFAULT_OUT} for ism_uio, {DEFAULT_LQR_OUT} for lqr)")
     parser.add_argument("--model", type=Path, default=None,
                         help="design-model TOML (default: aircraft/b747_ftc/design_model.toml)")
 
 
 def main(args):
+    from cosim.infra.errors import InputError
+    from cosim.infra.outputs import check_output_file
+
+    if args.law == "lqr":
+        for option, value in (("--gains", args.gains), ("--allocation-weights", args.allocation_weights)):
+            if value is not None:
+                raise InputError(option, "", "applies to --law ism_uio only, not to the LQR servo")
+        out = args.out if args.out is not None else DEFAULT_LQR_OUT
+        check_output_file(out)      # before the design is built: bad --out writes nothing
+        return _lqr(args, out)
+    out = args.out if args.out is not None else DEFAULT_OUT
+    check_output_file(out)
+    return _ism_uio(args, out)
+
+
+def _lqr(args, out):
+    from cosim.design.lqr import design_lqr, system_record, write_system_file
+
+    servo = design_lqr(args.model)
+    write_system_file(servo, out)
+    prov = system_record(servo)["provenance"]
+    print(f"wrote {out} (LQR servo on {prov['designed_on']}; u = -K z, z = {prov['state_names']})")
+    for name, row in zip(("elevator", "stabilizer", "epr"), servo.K):
+        print(f"  K {name:10s} " + " ".join(f"{k:+.4g}" for k in row))
+    print("  closed-loop eigenvalues: " + ", ".join(f"{z.real:.4f}{z.imag:+.4f}j" for z in servo.closed_loop_eigenvalues))
+    for name, mg in servo.margins.items():
+        if mg["crossover_rad_s"] is None:
+            print(f"  loop broken at {name}: loop gain below 1 at every frequency (no crossover)")
+        else:
+            print(f"  loop broken at {name}: phase margin {mg['phase_margin_deg']:.1f} deg at {mg['crossover_rad_s']:.3g} rad/s, "
+                  f"delay margin {mg['delay_margin_s']:.3g} s")
+    return 0
+
+
+def _ism_uio(args, out):
     from cosim.design import build_design
     from cosim.design.artifact import save_artifact
     from cosim.design.compare import format_table
     from cosim.design.lmi import SynthesisError
-    from cosim.infra.outputs import check_output_file
+    from cosim.design.weights import PAPER_REFUSAL, allocation_split, normalise_allocation_weights
 
-    check_output_file(args.out)      # before the design is built: bad --out writes nothing
+    weights = normalise_allocation_weights(args.allocation_weights, gains=args.gains, source="--allocation-weights")
+    chosen_gains = args.gains or ("synthesized" if weights is not None else "paper")
     designs, failures = {}, {}
     for gains in ("paper", "synthesized"):
+        if gains == "paper" and weights is not None:
+            failures[gains] = f"not built: {PAPER_REFUSAL}"
+            continue
         try:
-            designs[gains] = build_design(gains, model_path=args.model)
+            designs[gains] = build_design(gains, model_path=args.model, allocation_weights=weights)
         except SynthesisError as exc:
-            failures[gains] = str(exc)
-    print(format_table({name: d.table for name, d in designs.items()}))
+            failures[gains] = f"synthesis failed: {exc}"
+    if designs:
+        print(format_table({name: d.table for name, d in designs.items()}))
     for name, reason in failures.items():
-        print(f"\n{name} gain set: synthesis failed: {reason}")
-    chosen = designs.get(args.gains)
+        print(f"\n{name} gain set: {reason}")
+    chosen = designs.get(chosen_gains)
     if chosen is None:
-        print(f"design: the {args.gains} gain set could not be built; nothing written", file=sys.stderr)
+        print(f"design: the {chosen_gains} gain set could not be built; nothing written", file=sys.stderr)
         return 1
-    save_artifact(chosen, args.out)
+    save_artifact(chosen, out)
     d = chosen.data
-    print(f"\nwrote {args.out} (gains = {args.gains}; gamma_a = {d['gamma_a']:.4f}, gamma_2 = {d['gamma_2']:.4f}, "
+    split = allocation_split(chosen).get("fraction", {})
+    shares = ", ".join(f"{name} {value:.3f}" for name, value in split.items())
+    print(f"\nwrote {out} (gains = {chosen_gains}; allocation weights {list(weights) if weights else [1.0, 1.0]}, "
+          f"share of u per unit v: {shares}; gamma_a = {d['gamma_a']:.4f}, gamma_2 = {d['gamma_2']:.4f}, "
           f"product = {d['small_gain_product']:.4f}; Proposition 1 {'holds' if d['proposition_1_holds'] else 'NOT certified'})")
     return 0
