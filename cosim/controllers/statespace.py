@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.config.names import CMD_NAMES
 from cosim.controllers.protocol import COMMAND_NAMES
 from cosim.controllers.signals import DeviationController, command_offsets, input_offsets
 from cosim.infra.discretize import zoh
@@ -78,7 +79,43 @@ class StateSpaceController:
 
     def new_context(self, inputs0):
         """A fresh flight at the initial state ``x0`` (tick 0's inputs enter its first step)."""
-        return _Context(self)
+        return self.flight_context(inputs0)
+
+    # -- the loop's zero-copy path (cosim.controllers.protocol.ZeroCopyController) ----------------
+    lead = 0
+    recorded_attributes = ()
+    derived_ctrl_names = ()
+
+    @property
+    def record_groups(self):
+        """The result ``[commands, x_next]`` as the loop records it (the state as a working column)."""
+        return (("ctrl", CMD_NAMES, False), ("ss_next", tuple(f"x{i}" for i in range(self.nx)), True))
+
+    @property
+    def result_size(self):
+        return 3 + self.nx
+
+    def flight_context(self, inputs0=None, result=None):
+        """A fresh flight whose steps write ``[commands, x_next]`` into ``result`` (default: a new
+        array; the loop passes a view of its recording row)."""
+        return _Context(self, result)
+
+    def stepper(self, context):
+        """``step(*inputs) -> commands`` (absolute, as floats) advancing ``context`` in place."""
+        w, res, nx, m, dot = context.w, context.res, context.nx, context.m, context.dot
+        w_in, w_x, res_x, res_u = w[nx:nx + m], w[:nx], res[3:], res[:3]
+
+        def step(*inputs):
+            w_in[:] = inputs
+            dot(w, res)
+            w_x[:] = res_x
+            return res_u.tolist()
+
+        return step
+
+    def table_columns(self, context, column, trim):
+        """Nothing derived: the commands are the whole record."""
+        return {}, {}
 
 
 class _Context:
@@ -86,12 +123,12 @@ class _Context:
 
     __slots__ = ("w", "res", "nx", "m", "dot")
 
-    def __init__(self, ctrl):
+    def __init__(self, ctrl, result=None):
         nx, m = ctrl.nx, len(ctrl.input_names)
         self.w = np.zeros(nx + m + 1)
         self.w[:nx] = ctrl.x0
         self.w[-1] = 1.0
-        self.res = np.empty(3 + nx)
+        self.res = np.empty(3 + nx) if result is None else result
         self.nx, self.m, self.dot = nx, m, ctrl.M.dot
 
     def step(self, t_s, inputs):

@@ -240,33 +240,42 @@ def _sensor(noise, measured):
 
 
 def _reader(input_names, measured, vtas_ref_mps):
-    """``read(vals, y, ref) -> inputs``: the controller's input signals (``input_names`` order) from
-    the plant outputs ``vals`` (a list, OUTPUT_NAMES order), the measurement ``y`` (the measured
-    signals, noisy, or None: then read from ``vals``) and the FPA reference ``ref`` (rad)."""
-    pos = {name: i for i, name in enumerate(measured)}
-    out = _OUT
-    i_fpa, i_vtas = out["fpa_rad"], out["vtas_mps"]
-    m_fpa, m_vtas = pos.get("fpa_rad"), pos.get("vtas_mps")
+    """``read(vals, y, ref) -> inputs``: the controller's input signals (``input_names`` order, a
+    tuple) from the plant outputs ``vals`` (a list, OUTPUT_NAMES order), the measurement ``y`` (the
+    ``measured`` signals, noisy, as a list; or None: then read from ``vals``) and the FPA reference
+    ``ref`` (rad).
 
-    def getter(name):
-        if name in pos:
-            i, j = pos[name], out[name]
-            return lambda vals, y, ref: vals[j] if y is None else y[i]
-        if name == "fpa_ref_rad":
-            return lambda vals, y, ref: ref
-        if name == "vtas_ref_mps":
-            return lambda vals, y, ref: vtas_ref_mps
-        if name == "fpa_error_rad":
-            return lambda vals, y, ref: ref - (vals[i_fpa] if y is None or m_fpa is None else y[m_fpa])
-        if name == "vtas_error_mps":
-            return lambda vals, y, ref: vtas_ref_mps - (vals[i_vtas] if y is None or m_vtas is None else y[m_vtas])
+    It runs every tick, so it is compiled into one expression per noise case, e.g.
+    ``(vals[0], ref - vals[4])``: a tuple display costs a fraction of a loop over per-signal functions.
+    """
+    pos = {name: i for i, name in enumerate(measured)}
+
+    def source(name, noisy):
+        if name in pos or name in ("fpa_rad", "vtas_mps"):
+            return f"y[{pos[name]}]" if noisy and name in pos else f"vals[{_OUT[name]}]"
         raise ValueError(f"unknown controller input signal {name!r}")
 
-    getters = [getter(name) for name in input_names]
+    def expression(name, noisy):
+        if name == "fpa_ref_rad":
+            return "ref"
+        if name == "vtas_ref_mps":
+            return "vtas_ref"
+        if name == "fpa_error_rad":
+            return f"ref - {source('fpa_rad', noisy)}"
+        if name == "vtas_error_mps":
+            return f"vtas_ref - {source('vtas_mps', noisy)}"
+        return source(name, noisy)
+
+    compiled = {}
+    for noisy in (False, True):
+        body = ", ".join(expression(name, noisy) for name in input_names)
+        compiled[noisy] = eval(f"lambda vals, y, ref: ({body},)", {"vtas_ref": float(vtas_ref_mps)})
+    clean, noisy = compiled[False], compiled[True]
 
     def read(vals, y, ref):
-        return [g(vals, y, ref) for g in getters]
+        return clean(vals, y, ref) if y is None else noisy(vals, y, ref)
 
+    read.clean, read.noisy = clean, noisy
     return read
 
 
@@ -382,6 +391,7 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s):
             return pending.pop()
         return sensor(out)
 
+    read = read.clean if sensor is None else read.noisy
     if zero_copy:
         step = controller.stepper(context)
         if sensor is None and tuple(controller.input_names) == ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad"):
