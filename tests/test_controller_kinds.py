@@ -169,6 +169,8 @@ def test_a_nonlinear_iosystem_steps_its_own_update_and_output(tmp_path):
     ('kind = "python"\nclass = "my_laws:Recorder"\nsignals = "relative"\n', "controller.signals", "must be one of"),
     ('gains = "paper"\nsignals = "absolute"\n', "controller.signals", "unknown key"),
     ('kind = "ism_uio"\nallocation_weights = [1.0, 0.0]\n', "controller.allocation_weights[1]", "must be in"),
+    ('allocation_weights = [1.0, 0.1]\n', "controller.allocation_weights", 'needs gains = "synthesized"'),
+    ('gains = "synthesized"\nallocation_weights = [1.0]\n', "controller.allocation_weights", "at least 2"),
 ])
 def test_a_controller_that_cannot_fly_is_refused_naming_the_key(tmp_path, text, key, reason):
     _lqr_like_files(tmp_path)
@@ -295,3 +297,24 @@ def test_cosim_run_refuses_a_bad_controller_in_one_line_and_writes_nothing(tmp_p
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "controller.class" in err[0] and "does not implement the Controller protocol" in err[0]
     assert not out.exists()
+
+
+def test_weighted_allocation_flies_the_design_rebuilt_for_the_weighted_model(tmp_path):
+    """allocation_weights rebuild the synthesized design on B W^1/2 (the artifact says so) and the
+    runtime law flies it; W = I is the unweighted design."""
+    step = "\n[[reference.fpa]]\ntime_s = 0.5\nfpa_deg = 2.0\n"
+    text = '[controller]\ngains = "synthesized"\nallocation_weights = [1.0, 0.1]\n'
+    scenario = load_scenario(scenario_file(tmp_path, text, extra=step))
+    assert scenario.allocation_weights == (1.0, 0.1)
+    flown = fly_scenario(scenario, progress=False)
+    assert flown.design["allocation_weights"] == [1.0, 0.1]
+    assert "allocation_weights=[1.0, 0.1]" in flown.design_source
+    unweighted = fly_scenario(load_scenario(scenario_file(tmp_path, '[controller]\ngains = "synthesized"\n',
+                                                          extra=step)), progress=False)
+    assert "allocation_weights" not in unweighted.design
+    assert flown.outcome.status is RunStatus.OK
+    # Less weight on the stabilizer: it moves less than in the unweighted flight for the same steps.
+    moved = {name: np.ptp(f.table["ctrl.stabilizer_rad"]) for name, f in (("w", flown), ("i", unweighted))}
+    print(f"stabilizer command range: W = diag(1, 0.1) {np.degrees(moved['w']):.3f} deg, "
+          f"W = I {np.degrees(moved['i']):.3f} deg")
+    assert moved["w"] < 0.8 * moved["i"] and moved["i"] > math.radians(0.1)

@@ -66,6 +66,11 @@ class IsmUioController(Table):
         if self.artifact is not None and self.allocation_weights is not None:
             fail("give the weights to `cosim design --allocation-weights`; the artifact carries them",
                  "allocation_weights")
+        weighted = self.allocation_weights is not None and list(self.allocation_weights) != [1.0, 1.0]
+        if weighted and (self.gains or "paper") == "paper":
+            # cosim.design.weights.PAPER_REFUSAL says the same (the design layer sits above this one).
+            fail("needs gains = \"synthesized\": the paper's printed F was designed for the unweighted "
+                 "allocation (W = I) and is not a design for a weighted one", "allocation_weights")
         if self.adaptive_rho and "rho" in self.model_fields_set:
             fail("not used with adaptive_rho = true (the gain comes from (47), (50))", "rho")
         return self
