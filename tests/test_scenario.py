@@ -331,6 +331,7 @@ BOUNDED_KEYS = {
     "actuators.stabilizer.lag_s": "actuators.lag_s", "actuators.elevator.min_deg": "actuators.travel_deg",
     "engine.lag_s": "engine.lag_s", "faults[0].rate_deg_s": "faults.rate_deg_s",
     "noise.q_rad_s": "noise.q_rad_s", "noise.vtas_mps": "noise.vtas_mps", "noise.theta_rad": "noise.theta_rad",
+    "noise.alpha_rad": "noise.alpha_rad", "noise.fpa_rad": "noise.fpa_rad", "noise.altitude_m": "noise.altitude_m",
     "scenario.duration_s": "scenario.duration_s",
 }
 
