@@ -481,3 +481,56 @@ def test_the_controller_takes_only_the_plan_it_was_checked_with(fmus):
     with pytest.raises(ValueError, match="3 initial inputs for the 2 inputs"):
         controller.new_context([0.0, 0.0, 0.0])
     controller.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# On the airframe
+
+
+def test_an_fmu_failing_mid_flight_on_the_airframe_fails_the_run_keeps_the_data_and_is_freed(fmus, tmp_path):
+    """``kind = "fmu"`` end to end: the scenario's mapping is checked at load, the airframe flies
+    the FMU (zero gain: the trim commands), and the FMU's error at 1 s ends the run as failed with
+    its message, the rows before it kept and the instance freed."""
+    from cosim.config.scenario import load_scenario
+    from cosim.infra.outcomes import RunStatus
+    from cosim.runs.runner import fly_scenario
+
+    path = tmp_path / "fmu_case.toml"
+    path.write_text(f"""
+[scenario]
+name = "fmu_case"
+verifies = "an FMU controller that fails mid-flight"
+duration_s = 3.0
+
+[controller]
+kind = "fmu"
+fmu = "{fmus['gain2']}"
+[controller.inputs]
+u_a = "q_rad_s"
+u_b = "fpa_error_rad"
+[controller.outputs]
+elevator_cmd_rad = "y_gain"
+stabilizer_cmd_rad = "y_gain"
+epr_cmd = "y_gain"
+[controller.parameters]
+k = 0.0
+fail_at = 1.0
+""")
+    scenario = load_scenario(path)
+    assert scenario.controller.kind == "fmu" and len(scenario.controller.sha256) == 64
+    before, instantiated = events("cosim_gain2").count("freed"), events("cosim_gain2").count("instantiate")
+    flown = fly_scenario(scenario, progress=False)
+    assert flown.outcome.status is RunStatus.FAILED
+    assert "controller failure at t = 1.000 s: FMU" in flown.outcome.reason
+    assert "commanded failure" in flown.outcome.reason
+    table = flown.table
+    assert math.isclose(table["time_s"].iloc[-1], 1.0 - 1.0 / 120)
+    np.testing.assert_array_equal(table["ctrl.elevator_rad"], flown.trim.elevator_rad)
+    # The airframe's flight and its two twins each had their own instance, and none outlives the
+    # run. (The failing one returned fmi2Fatal, pythonfmu's status for an exception in a step,
+    # after which FMI 2.0, section 2.1.3, allows no further call: its slave goes with the process's
+    # garbage, not with fmi2FreeInstance.)
+    gc.collect()
+    assert "Fatal" in flown.outcome.reason
+    assert events("cosim_gain2").count("instantiate") - instantiated == 3
+    assert events("cosim_gain2").count("freed") - before == 3
