@@ -10,6 +10,12 @@
   Each surface: command -> JSBSim <actuator> (first-order lag, then rate limit, then position clip,
   FGActuator's order). The actuator figures are properties under fcs/params/ so that the plant can
   set them from cosim/plants/actuators.py (and scenario overrides) before trimming.
+  No lag: FGActuator's lag cannot be switched off by its figure (a zero bandwidth gives the Tustin
+  coefficients ca = 0, cb = 1, which hold the output still), so each actuator has an unlagged twin
+  (same input, rate limit and clip, no <lag>) and a switch selects the twin when
+  fcs/params/<actuator>-lag-off = 1 (assumption ladder, README.md). At 0 (default) the position is
+  the lagged actuator's output, unchanged. Both run every frame; a stuck malfunction must be set on
+  both (the plant does).
 
   Trim: JSBSim's trimmer drives fcs/pitch-trim-cmd-norm (pitch axis) and the placeholder engine's
   throttle (forward axis). With fcs/trim-mode = 1 these are routed to the stabilizer demand and to the
@@ -41,6 +47,9 @@
   <property value="0.666667">fcs/params/engine-lag-rad_s</property>
   <property value="1.0">fcs/params/epr-min</property>
   <property value="1.601864">fcs/params/epr-max</property>
+  <property value="0">fcs/params/elevator-lag-off</property>
+  <property value="0">fcs/params/stabilizer-lag-off</property>
+  <property value="0">fcs/params/engine-lag-off</property>
 
   <channel name="pitch">
     <pure_gain name="fcs/stabilizer-trim-rad">
@@ -62,8 +71,22 @@
         <min>fcs/params/stabilizer-min-rad</min>
         <max>fcs/params/stabilizer-max-rad</max>
       </clipto>
-      <output>fcs/stabilizer-pos-rad</output>
     </actuator>
+    <actuator name="fcs/stabilizer-actuator-unlagged">
+      <input>fcs/stabilizer-demand-rad</input>
+      <rate_limit>fcs/params/stabilizer-rate-rad_s</rate_limit>
+      <clipto>
+        <min>fcs/params/stabilizer-min-rad</min>
+        <max>fcs/params/stabilizer-max-rad</max>
+      </clipto>
+    </actuator>
+    <switch name="fcs/stabilizer-position">
+      <default value="fcs/stabilizer-actuator"/>
+      <test value="fcs/stabilizer-actuator-unlagged">
+        fcs/params/stabilizer-lag-off == 1
+      </test>
+      <output>fcs/stabilizer-pos-rad</output>
+    </switch>
     <actuator name="fcs/elevator-actuator">
       <input>fcs/elevator-cmd-rad</input>
       <lag>fcs/params/elevator-lag-rad_s</lag>
@@ -72,8 +95,22 @@
         <min>fcs/params/elevator-min-rad</min>
         <max>fcs/params/elevator-max-rad</max>
       </clipto>
-      <output>fcs/elevator-pos-rad</output>
     </actuator>
+    <actuator name="fcs/elevator-actuator-unlagged">
+      <input>fcs/elevator-cmd-rad</input>
+      <rate_limit>fcs/params/elevator-rate-rad_s</rate_limit>
+      <clipto>
+        <min>fcs/params/elevator-min-rad</min>
+        <max>fcs/params/elevator-max-rad</max>
+      </clipto>
+    </actuator>
+    <switch name="fcs/elevator-position">
+      <default value="fcs/elevator-actuator"/>
+      <test value="fcs/elevator-actuator-unlagged">
+        fcs/params/elevator-lag-off == 1
+      </test>
+      <output>fcs/elevator-pos-rad</output>
+    </switch>
   </channel>
 
   <channel name="engines">
@@ -106,8 +143,21 @@
         <min>fcs/params/epr-min</min>
         <max>fcs/params/epr-max</max>
       </clipto>
-      <output>propulsion/epr</output>
     </actuator>
+    <actuator name="fcs/engine-actuator-unlagged">
+      <input>fcs/epr-demand</input>
+      <clipto>
+        <min>fcs/params/epr-min</min>
+        <max>fcs/params/epr-max</max>
+      </clipto>
+    </actuator>
+    <switch name="fcs/engine-position">
+      <default value="fcs/engine-actuator"/>
+      <test value="fcs/engine-actuator-unlagged">
+        fcs/params/engine-lag-off == 1
+      </test>
+      <output>propulsion/epr</output>
+    </switch>
   </channel>
 
   <channel name="lateral">
