@@ -24,7 +24,7 @@ from cosim.plants.interface import INPUT_NAMES, OUTPUT_NAMES, SURFACES
 from cosim.infra.units import (FT_PER_M, KG_PER_LBM, LBM_PER_KG, M_PER_FT, RAD_PER_DEG)
 
 __all__ = ["JSBSimPlant", "PlantFailure", "TrimPoint", "SurfaceLimits", "OUTPUT_NAMES", "INPUT_NAMES",
-           "SURFACES", "INTEGRATORS", "FLAP_DEG"]
+           "SURFACES", "INTEGRATORS", "FLAP_DEG", "LADDER_SWITCHES", "LADDER_EFFECTS", "ladder_switches"]
 
 
 #: JSBSim property read for each output, and the factor converting it to SI.
@@ -74,6 +74,98 @@ _EFFECTIVENESS = {"elevator": "aero/elevator-effectiveness",
 
 _TURBULENCE_TYPES = {"milspec": 3, "tustin": 4}
 
+# --- assumption ladder (issue 14; aircraft/b747_ftc/README.md, "Assumption ladder") -------------------
+
+#: The plant's ladder switches, each removing one airframe effect the paper's linear model leaves out.
+#: All False is the full airframe. ``no_actuator_lag`` selects the actuators' unlagged twins
+#: (fcs/params/<actuator>-lag-off); ``no_actuator_limits`` lifts every rate limit and clip (the
+#: fcs/params figures, after the trim); the other four are airframe properties (below).
+LADDER_SWITCHES = ("no_actuator_lag", "no_actuator_limits", "air_held", "thrust_lapse_held", "aero_linear",
+                   "fault_deviation_only")
+
+_LADDER_PROPERTIES = {
+    "air_held": "cosim/ladder/air-held",
+    "thrust_lapse_held": "cosim/ladder/thrust-lapse-held",
+    "aero_linear": "cosim/ladder/aero-linear",
+    "fault_deviation_only": "cosim/ladder/fault-deviation-only",
+}
+
+#: Issue 14's effects (its table's order, design model to full airframe) -> the switches that remove
+#: each from the airframe. ``rigid_body`` has none: it is the JSBSim airframe itself (below it the
+#: ladder flies the linear plant); its rung is the airframe with the three effects above it removed.
+LADDER_EFFECTS = {
+    "actuator_dynamics": ("no_actuator_lag",),
+    "actuator_limits": ("no_actuator_limits",),
+    "rigid_body": (),
+    "atmosphere": ("air_held", "thrust_lapse_held"),
+    "aero_nonlinearity": ("aero_linear",),
+    "fault_model": ("fault_deviation_only",),
+}
+
+#: Values at trim the switches need, written after each trim: airframe property <- the JSBSim
+#: property read at the trimmed state. Written only where the airframe declares them.
+_TRIM_VALUES = (
+    ("cosim/trim/alpha-rad", "aero/alpha-rad"),
+    ("cosim/trim/alpha-lift-rad", "aero/alpha-lift-table-rad"),
+    ("cosim/trim/stall-drag", "aero/stall-drag-table"),
+    ("cosim/trim/cl-wb-undamaged", "aero/cl-wb-undamaged"),
+    ("cosim/trim/rho-slugs_ft3", "atmosphere/rho-slugs_ft3"),
+    ("cosim/trim/a-fps", "atmosphere/a-fps"),
+    ("cosim/trim/delta", "atmosphere/delta"),
+    ("cosim/trim/elevator-rad", "fcs/elevator-pos-rad"),
+    ("cosim/trim/stabilizer-rad", "fcs/stabilizer-pos-rad"),
+)
+#: Slopes d/d alpha at trim of the tables the aero-linear switch replaces by their tangent: airframe
+#: property <- the table's property. Central differences at +-_SLOPE_STEP_RAD: the tables are piecewise
+#: linear with breakpoints >= 2 deg apart, so the difference is the segment's slope (to ~1e-13); a trim
+#: within 1e-3 rad (0.06 deg) of a breakpoint gets the mean of the two segments' slopes.
+_TRIM_SLOPES = (
+    ("cosim/trim/alpha-lift-slope", "aero/alpha-lift-table-rad"),
+    ("cosim/trim/stall-drag-slope", "aero/stall-drag-table"),
+)
+_SLOPE_STEP_RAD = 1e-3
+
+#: With no_actuator_limits every rate limit (rad/s, EPR/s), position limit (rad) and EPR limit is this
+#: far out: no command reaches it, so FGActuator's rate limiter and clip pass their input unchanged.
+_NO_LIMIT = 1e6
+
+#: The trimmed accelerations with the switches on must equal those without to this (ft/s^2, rad/s^2):
+#: every switched term equals the original at trim (README.md, "Assumption ladder"), measured to the
+#: last bit; a wrong switched term moves them by far more (a 1e-6 error in a coefficient ~1e-4).
+_LADDER_TRIM_TOL = 1e-9
+
+
+def ladder_switches(removed=()):
+    """The ``ladder=`` mapping of :class:`JSBSimPlant` that removes the named effects from the airframe.
+
+    Parameters
+    ----------
+    removed : iterable of str
+        Effect names of :data:`LADDER_EFFECTS` (issue 14's ladder), e.g. ``("atmosphere",
+        "aero_nonlinearity", "fault_model")`` for the ``rigid_body`` rung. ``rigid_body`` itself cannot
+        be removed from the airframe.
+
+    Returns
+    -------
+    dict
+        Every switch of :data:`LADDER_SWITCHES` -> bool.
+
+    Raises
+    ------
+    InputError
+        An unknown effect, or ``rigid_body``.
+    """
+    switches = dict.fromkeys(LADDER_SWITCHES, False)
+    for effect in removed:
+        if effect not in LADDER_EFFECTS:
+            raise InputError("ladder", effect, f"unknown effect; expected one of {list(LADDER_EFFECTS)}")
+        if not LADDER_EFFECTS[effect]:
+            raise InputError("ladder", effect, "is the JSBSim airframe itself: without it the ladder flies "
+                             "the linear plant")
+        for name in LADDER_EFFECTS[effect]:
+            switches[name] = True
+    return switches
+
 
 _isfinite = math.isfinite
 
@@ -107,9 +199,19 @@ class JSBSimPlant:
         "seed": int}.
     epr_lag_s : float, optional
         First-order EPR lag (s) of the engines; default :data:`cosim.plants.actuators.EPR_LAG_S`.
+    ladder : mapping, optional
+        Assumption-ladder switches, {name: bool} over :data:`LADDER_SWITCHES` (missing names are False;
+        :func:`ladder_switches` builds one from issue 14's effect names). None (default) is the full
+        airframe, flown exactly as before the switches existed (so is ``{}``: every switch off). Every
+        :meth:`trim` trims the full airframe, captures the values at trim the switches need
+        (``cosim/trim/*``), then turns the switches on, removing their effects from the first
+        :meth:`step` on; so the trim point is the same with every switch. It raises TrimError if the
+        switched airframe is not balanced there. :meth:`surface_limits` keeps the configured figures
+        with ``no_actuator_limits`` (the faults' runaway stops stay the airframe's).
     """
 
-    def __init__(self, aircraft="b747_ftc", rate_hz=120, actuators=None, turbulence=None, epr_lag_s=None):
+    def __init__(self, aircraft="b747_ftc", rate_hz=120, actuators=None, turbulence=None, epr_lag_s=None,
+                 ladder=None):
         folder = aircraft_folder(aircraft)
         if not (folder / f"{aircraft}.xml").is_file():
             raise InputError("aircraft", aircraft, f"no airframe {folder / (aircraft + '.xml')}")
@@ -151,6 +253,8 @@ class JSBSimPlant:
         self._in_nodes = [self._node(name) for name in _INPUT_PROPERTIES]
         if any(n is None for n in self._out_nodes + self._in_nodes):
             raise PlantFailure(f"aircraft/{aircraft} lacks the public properties of the cosim contract")
+        self._ladder = self._check_ladder(ladder)
+        self._ladder_trim_values = None
         # Bound methods, looked up once: the stepping calls below run 120+ times per simulated second.
         self._out_getters = [n.get_double_value for n in self._out_nodes]
         if [scale for _, scale in _OUTPUT_PROPERTIES] != [1.0, M_PER_FT] + [1.0] * 7:
@@ -205,6 +309,28 @@ class JSBSimPlant:
             raise InputError("turbulence", "wind_speed_mps", "must be >= 0")
         return dict(turbulence)
 
+    def _check_ladder(self, ladder):
+        if ladder is None:
+            return None
+        unknown = set(ladder) - set(LADDER_SWITCHES)
+        if unknown:
+            raise InputError("ladder", ",".join(sorted(unknown)), f"unknown switch; expected one of {LADDER_SWITCHES}")
+        switches = dict.fromkeys(LADDER_SWITCHES, False)
+        for name, on in ladder.items():
+            if not isinstance(on, bool):
+                raise InputError("ladder", name, f"must be true or false, got {on!r}")
+            switches[name] = on
+        for name, on in switches.items():
+            prop = _LADDER_PROPERTIES.get(name)
+            if on and prop is not None and self._node(prop) is None:
+                raise InputError("ladder", name, f"aircraft/{self.aircraft} has no switch {prop}")
+        return switches
+
+    @property
+    def ladder(self):
+        """The assumption-ladder switches {name: bool}, or None for the plain full airframe."""
+        return None if self._ladder is None else dict(self._ladder)
+
     def _check_thrust_law(self):
         # The thrust law's constant lives in thrust.xml (so the XML stands alone for JSBSim users) and
         # in cosim/plants/actuators.py (for the linear plant); they must agree.
@@ -218,8 +344,10 @@ class JSBSimPlant:
             fdm[f"fcs/params/{surface}-min-rad"] = lim.min_rad
             fdm[f"fcs/params/{surface}-max-rad"] = lim.max_rad
             fdm[f"fcs/params/{surface}-rate-rad_s"] = lim.rate_limit_rad_s
-            # JSBSim's <lag> is the inverse time constant (rad/s); 0 disables the lag.
+            # JSBSim's <lag> is the inverse time constant (rad/s). Its Tustin filter holds its output at a
+            # zero bandwidth, so a zero lag selects the surface's unlagged twin (flight_control.xml).
             fdm[f"fcs/params/{surface}-lag-rad_s"] = 1.0 / lim.lag_s if lim.lag_s > 0.0 else 0.0
+            fdm[f"fcs/params/{surface}-lag-off"] = 0.0 if lim.lag_s > 0.0 else 1.0
         fdm["fcs/params/engine-lag-rad_s"] = 1.0 / self.epr_lag_s
         fdm["fcs/params/epr-min"] = act.EPR_MIN
         fdm["fcs/params/epr-max"] = act.EPR_MAX
@@ -261,6 +389,8 @@ class JSBSimPlant:
             is not balanced when flown through the public command path (JSBSim issue #1440).
         """
         fdm = self._fdm
+        if self._ladder is not None:
+            self._release_effects()         # every trim is the full airframe's
         self._set_initial_conditions(mass_kg, vtas_mps, altitude_m, fpa_rad)
         fdm["atmosphere/turb-type"] = 0   # trim in still air; turbulence is switched on afterwards
         fdm["fcs/trim-mode"] = 1
@@ -289,6 +419,8 @@ class JSBSimPlant:
         self._ic_from_current_state()
         fdm.run_ic()
         self._check_consistency(condition, stabilizer_rad, epr)
+        if self._ladder is not None:
+            self._hold_effects((0.0, stabilizer_rad, epr), condition, (mass_kg, vtas_mps, altitude_m, fpa_rad))
         if self._turbulence:
             self._set_turbulence()          # acts from the first step on
         self._steps = 0
@@ -311,6 +443,80 @@ class JSBSimPlant:
         values = [(ic, fdm[state]) for state, ic in self._STATE_TO_IC]
         for ic, value in values:
             fdm[ic] = value
+
+    # --- assumption ladder ----------------------------------------------------------------------
+    def _release_effects(self):
+        """All switches off and the configured actuator figures back: the full airframe."""
+        fdm = self._fdm
+        for prop in _LADDER_PROPERTIES.values():
+            if self._node(prop) is not None:
+                fdm[prop] = 0.0
+        fdm["fcs/params/engine-lag-off"] = 0.0
+        self._apply_actuator_params()
+
+    def _hold_effects(self, commands, condition, flight_condition):
+        """Capture the values at trim and turn the ladder's switches on (no re-initialisation).
+
+        Called by :meth:`trim` once the full airframe is trimmed and re-initialised: the instance
+        has gone through exactly the calls of a plain plant, the values are read at that state, and
+        the switches act from the first :meth:`step` on. So with every switch off the flight is
+        bit-for-bit the plain airframe's, and the trim point is the same with every switch. The
+        tables' slopes are probed, and the switched airframe's balance at the trim checked, on a
+        second, throw-away instance of the airframe (probing this one would move its initial
+        conditions by rounding).
+        """
+        fdm = self._fdm
+        values = {prop: fdm[source] for prop, source in _TRIM_VALUES if self._node(prop) is not None}
+        x = np.array([0.0, fdm["velocities/vt-fps"] * M_PER_FT, fdm["aero/alpha-rad"], fdm["attitude/theta-rad"]])
+        values.update(self._probe_trim(x, commands, fdm["ic/h-sl-ft"], values, condition, flight_condition))
+        for prop, value in values.items():
+            fdm[prop] = value
+        self._switch_on(fdm, self._ladder)
+        self._ladder_trim_values = values
+
+    def _switch_on(self, fdm, switches):
+        for name, prop in _LADDER_PROPERTIES.items():
+            if switches[name]:
+                fdm[prop] = 1.0
+        if switches["no_actuator_lag"]:
+            for actuator in ("elevator", "stabilizer", "engine"):
+                fdm[f"fcs/params/{actuator}-lag-off"] = 1.0
+        if switches["no_actuator_limits"]:
+            for surface in SURFACES:
+                fdm[f"fcs/params/{surface}-min-rad"] = -_NO_LIMIT
+                fdm[f"fcs/params/{surface}-max-rad"] = _NO_LIMIT
+                fdm[f"fcs/params/{surface}-rate-rad_s"] = _NO_LIMIT
+            fdm["fcs/params/epr-min"] = -_NO_LIMIT
+            fdm["fcs/params/epr-max"] = _NO_LIMIT
+
+    def _probe_trim(self, x, commands, altitude_ft, values, condition, flight_condition):
+        """On a second instance at the trimmed state x = [q, V, alpha, theta]: the tables' slopes
+        {cosim/trim/*-slope: value}; raises TrimError if the switches move the accelerations."""
+        slopes = {}
+        with JSBSimPlant(self.aircraft, self.rate_hz, epr_lag_s=self.epr_lag_s) as probe:
+            probe._set_initial_conditions(*flight_condition)
+            fdm = probe._fdm
+            step = np.array([0.0, 0.0, _SLOPE_STEP_RAD, 0.0])
+            for prop, source in _TRIM_SLOPES:
+                if probe._node(prop) is None:
+                    continue
+                probe._evaluate(x + step, commands, altitude_ft)
+                upper = fdm[source]
+                probe._evaluate(x - step, commands, altitude_ft)
+                slopes[prop] = (upper - fdm[source]) / (2.0 * _SLOPE_STEP_RAD)
+            probe._evaluate(x, commands, altitude_ft)
+            full = [fdm[p] for p in _CONSISTENCY_LIMITS]
+            for prop, value in {**values, **slopes}.items():
+                fdm[prop] = value
+            probe._switch_on(fdm, self._ladder)
+            probe._evaluate(x, commands, altitude_ft)
+            moved = [f"{p} {fdm[p]:.3g} (full airframe {a:.3g})" for p, a in zip(_CONSISTENCY_LIMITS, full)
+                     if abs(fdm[p] - a) > _LADDER_TRIM_TOL]
+        if moved:
+            on = ", ".join(name for name, on in self._ladder.items() if on)
+            raise TrimError(f"{self.aircraft} at {condition}: the ladder switches ({on}) move the trimmed "
+                            f"accelerations: {'; '.join(moved)}")
+        return slopes
 
     def _set_turbulence(self):
         turb = self._turbulence
@@ -342,7 +548,7 @@ class JSBSimPlant:
                             f"public command path: {'; '.join(bad)}")
 
     # --- derivative evaluation (for cosim.analysis.linearize) ---------------------------------------------
-    def state_derivatives(self, x, positions):
+    def state_derivatives(self, x, positions, altitude_m=None):
         """Time derivatives of the paper's state at a given state and surface/EPR positions.
 
         The state is written as initial conditions at the trimmed position and altitude and JSBSim
@@ -357,6 +563,9 @@ class JSBSimPlant:
             pitch angle); wings level, no sideslip.
         positions : array_like (3)
             [elevator_rad, stabilizer_rad, epr].
+        altitude_m : float, optional
+            Altitude above sea level (m); default the trimmed altitude. The paper's state has no
+            altitude; another one shows what the atmosphere does at the same state (the ladder's tests).
 
         Returns
         -------
@@ -367,10 +576,29 @@ class JSBSimPlant:
         """
         if self.trim_point is None:
             raise RuntimeError("trim() first: derivatives are evaluated at the trimmed altitude")
+        altitude_m = self.trim_point.altitude_m if altitude_m is None else float(altitude_m)
+        fdm = self._fdm
+        self._evaluate(x, positions, altitude_m * FT_PER_M)
+        u, v, w = fdm["velocities/u-fps"], fdm["velocities/v-fps"], fdm["velocities/w-fps"]
+        qdot = fdm["accelerations/qdot-rad_sec2"]
+        udot = fdm["accelerations/udot-ft_sec2"]
+        vdot = fdm["accelerations/vdot-ft_sec2"]
+        wdot = fdm["accelerations/wdot-ft_sec2"]
+        vt = math.sqrt(u * u + v * v + w * w)
+        vdot_mps2 = (u * udot + v * vdot + w * wdot) / vt * M_PER_FT
+        alphadot = (u * wdot - w * udot) / (u * u + w * w)
+        phi = fdm["attitude/phi-rad"]
+        thetadot = fdm["velocities/q-rad_sec"] * math.cos(phi) - fdm["velocities/r-rad_sec"] * math.sin(phi)
+        used = np.array([fdm["fcs/elevator-pos-rad"], fdm["fcs/stabilizer-pos-rad"], fdm["propulsion/epr"]])
+        return np.array([qdot, vdot_mps2, alphadot, thetadot]), used
+
+    def _evaluate(self, x, positions, altitude_ft):
+        """Write the state x = [q, V, alpha, theta] (wings level) at ``altitude_ft`` as initial
+        conditions with the commands ``positions`` and let JSBSim evaluate its models at it."""
         fdm = self._fdm
         q, vtas, alpha, theta = (float(v) for v in x)
         fdm["fcs/trim-mode"] = 0
-        fdm["ic/h-sl-ft"] = self.trim_point.altitude_m * FT_PER_M
+        fdm["ic/h-sl-ft"] = altitude_ft
         fdm["ic/phi-rad"] = 0.0
         fdm["ic/theta-rad"] = theta
         fdm["ic/psi-true-rad"] = 0.0
@@ -396,17 +624,6 @@ class JSBSimPlant:
                 previous = qdot
         finally:
             fdm.set_trim_status(False)
-        u, v, w = fdm["velocities/u-fps"], fdm["velocities/v-fps"], fdm["velocities/w-fps"]
-        udot = fdm["accelerations/udot-ft_sec2"]
-        vdot = fdm["accelerations/vdot-ft_sec2"]
-        wdot = fdm["accelerations/wdot-ft_sec2"]
-        vt = math.sqrt(u * u + v * v + w * w)
-        vdot_mps2 = (u * udot + v * vdot + w * wdot) / vt * M_PER_FT
-        alphadot = (u * wdot - w * udot) / (u * u + w * w)
-        phi = fdm["attitude/phi-rad"]
-        thetadot = fdm["velocities/q-rad_sec"] * math.cos(phi) - fdm["velocities/r-rad_sec"] * math.sin(phi)
-        used = np.array([fdm["fcs/elevator-pos-rad"], fdm["fcs/stabilizer-pos-rad"], fdm["propulsion/epr"]])
-        return np.array([qdot, vdot_mps2, alphadot, thetadot]), used
 
     # --- stepping -------------------------------------------------------------------------------
     def set_inputs(self, u):
@@ -460,14 +677,16 @@ class JSBSimPlant:
         return self._limits[surface]
 
     def set_effectiveness(self, surface, k):
-        """Aerodynamic effectiveness of ``surface`` (1 nominal, 0 <= k < 1 loss): scales its CL, CD, Cm terms."""
+        """Aerodynamic effectiveness of ``surface`` (1 nominal, 0 <= k < 1 loss): scales its CL, CD, Cm terms
+        (with the ladder's ``fault_deviation_only``: only the deflection's deviation from trim)."""
         self._check_surface(surface)
         if not 0.0 <= k <= 1.0:
             raise ValueError(f"effectiveness must be in [0, 1], got {k}")
         self._fdm[_EFFECTIVENESS[surface]] = float(k)
 
     def set_damage(self, fraction):
-        """Airframe damage: scales the lift-curve slope, Cm_alpha and Cm_q terms by (1 - fraction)."""
+        """Airframe damage: scales the lift-curve slope, Cm_alpha and Cm_q terms by (1 - fraction) (with
+        the ladder's ``fault_deviation_only``: only their deviation from trim)."""
         if not 0.0 <= fraction < 1.0:
             raise ValueError(f"damage fraction must be in [0, 1), got {fraction}")
         self._fdm["aero/damage-scale"] = 1.0 - float(fraction)
@@ -475,7 +694,10 @@ class JSBSimPlant:
     def set_stuck(self, surface, stuck):
         """Freeze ``surface`` where it is (JSBSim actuator fail_stuck), or release it."""
         self._check_surface(surface)
-        self._fdm[f"{_ACTUATOR_NAMES[surface]}/malfunction/fail_stuck"] = 1.0 if stuck else 0.0
+        value = 1.0 if stuck else 0.0
+        self._fdm[f"{_ACTUATOR_NAMES[surface]}/malfunction/fail_stuck"] = value
+        # its unlagged twin (the position with no_actuator_lag; flight_control.xml)
+        self._fdm[f"{_ACTUATOR_NAMES[surface]}-unlagged/malfunction/fail_stuck"] = value
 
     @staticmethod
     def _check_surface(surface):
@@ -504,4 +726,6 @@ class JSBSimPlant:
             "epr": {"lag_s": self.epr_lag_s, "min": act.EPR_MIN, "max": act.EPR_MAX,
                     "thrust_per_epr_n": act.THRUST_PER_EPR_N},
             "turbulence": self._turbulence,
+            **({} if self._ladder is None else
+               {"ladder": {"switches": dict(self._ladder), "trim_values": self._ladder_trim_values}}),
         }
