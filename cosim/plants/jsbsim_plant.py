@@ -7,6 +7,10 @@ and its "direct" thruster come from the installed jsbsim package's ``engine/`` f
 Life cycle (FMI-like): construct -> ``trim()`` -> (``set_inputs``, ``step``, ``outputs``)* -> close,
 normally inside a ``with`` block. Time is ``step_count / rate_hz`` from an integer counter, reset to
 zero by ``trim()``. All values crossing this interface are absolute, SI and radians.
+
+``JSBSimPlant(ladder=...)`` removes airframe effects one at a time for issue 14's assumption ladder
+(:data:`LADDER_SWITCHES`, :data:`LADDER_EFFECTS`, :func:`ladder_switches`; the airframe's switches are
+documented in aircraft/b747_ftc/README.md, "Assumption ladder").
 """
 
 import hashlib
