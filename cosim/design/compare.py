@@ -2,7 +2,6 @@
 
 import numpy as np
 
-from cosim.design.lmi import lqr_cross_check
 from cosim.design.model import PAPER_F_READING, printed_F_readings
 
 #: Half a unit in the fourth decimal: the paper prints its figures to four decimals.
@@ -107,7 +106,7 @@ def _gain_rows(model, coords, dp, data, synthesis):
             sign = "-" if "-F" in name else "+"
             rows.append(_row(f"F_reading_{name[0]}{sign}", f"printed F reading {name[0]}, v = {sign}F x: max Re eig(A-B_vF-B_vGCA)",
                              "< 0", worst, None, worst < 0, used.strip(" ()")))
-        K, _, _ = lqr_cross_check(dp, data["Q"], data["R"])
+        K = data["lqr"]["K"]                  # lmi.lqr_cross_check(dp, Q, R), computed by the pipeline
         K_phys = K @ coords.T_x
         rows.append(_row("F_lqr", "F: LQR on (A, B_v, Q, R), physical x, vs printed F", F_pr, K_phys, PRINT_TOL,
                          _close(K_phys, F_pr, PRINT_TOL), "Q = diag(0.02, 0.5, 0.2, 0.1, 10) on [x_r, q, V, alpha, theta]"))

@@ -19,8 +19,10 @@ Readings (stated, because the printed equations admit more than one):
 * ``beta <= BETA_MAX`` (our bound, see below).
 """
 
+import threading
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import control
@@ -44,6 +46,36 @@ SOLVER = "CLARABEL"
 
 class SynthesisError(RuntimeError):
     """The solver did not return an accurate solution."""
+
+
+_EXECUTOR = None
+_EXECUTOR_LOCK = threading.Lock()
+
+
+def _executor():
+    """One background thread for solver calls (SCS and CLARABEL release the GIL while they solve)."""
+    global _EXECUTOR
+    with _EXECUTOR_LOCK:
+        if _EXECUTOR is None:
+            _EXECUTOR = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-lmi")
+        return _EXECUTOR
+
+
+class PendingStatus:
+    """A feasibility solve running in the background (:meth:`Synthesis.start_status`)."""
+
+    def __init__(self, future, chain, inverse_data):
+        self._future, self._chain, self._inverse = future, chain, inverse_data
+
+    def result(self):
+        """The cvxpy status string, "solver_error" when the solver gave up (as :meth:`Synthesis.status`)."""
+        try:
+            raw = self._future.result()
+        except cp.error.SolverError:
+            return "solver_error"
+        # What Problem.unpack_results does to the raw result, without writing the variables' values.
+        solution = self._chain.invert(raw, self._inverse)
+        return "solver_error" if solution.status in cp.settings.ERROR else solution.status
 
 
 def _sym(M):
@@ -185,6 +217,31 @@ class Synthesis:
         self.gamma_sq.value = float(gamma_2) ** 2
         self.weight.value = 0.0
         return self._solve_status(solver)
+
+    def start_status(self, gamma_2, solver):
+        """:meth:`status` at ``gamma_2`` with ``solver``, its solve running in a background thread.
+
+        The problem is compiled here, in the calling thread (cvxpy's compilation is not thread
+        safe), as a second ``cp.Problem`` over the same objective and constraints: compiling this
+        problem for another solver would discard its compiled CLARABEL form. Only the solver's call
+        runs in the thread, on the data compiled here, so later parameter changes do not reach it.
+        The data, the solver and its options are those of ``status(gamma_2, solver)``, hence so is
+        the status.
+
+        Returns
+        -------
+        PendingStatus
+            Its ``result()`` waits for the solve and returns the status.
+        """
+        self._require(gamma_free=False)
+        self.gamma_sq.value = float(gamma_2) ** 2
+        self.weight.value = 0.0
+        problem = cp.Problem(self.problem.objective, self.problem.constraints)
+        data, chain, inverse_data = problem.get_problem_data(solver=solver)
+        # Problem.solve's own call (warm_start=True, verbose=False, no options): the first solve of
+        # this problem object, so there is nothing to warm start from.
+        future = _executor().submit(chain.solve_via_data, problem, data, True, False, {})
+        return PendingStatus(future, chain, inverse_data)
 
     def _solve_status(self, solver):
         """Solve the compiled problem; its cvxpy status, or "solver_error" when the solver gave up."""

@@ -2,6 +2,7 @@
 :class:`~cosim.design.artifact.Design`. See ``docs/design.md`` for the readings."""
 
 import copy
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -200,8 +201,20 @@ def _model_record(model, coords, dp, adaptive):
         "plant_state_names": list(model.plant_state_names), "plant_input_names": list(model.plant_input_names),
         "A_delta": model.A_delta, "A_delta_design": dp.A_delta,
         "operating_point": model.operating_point,
-        "provenance": {"design_model_file": model.source, "design_model_sha256": hash_file(model.source), **stamp()},
+        "provenance": {"design_model_file": model.source, "design_model_sha256": hash_file(model.source), **_stamp()},
     }
+
+
+@functools.lru_cache(maxsize=1)
+def _process_stamp():
+    return stamp()
+
+
+def _stamp():
+    """The provenance stamp (package versions, git revision), taken at the first design of the process:
+    the code a process runs and its packages do not change under it, and the stamp costs 0.03-0.1 s
+    of importlib.metadata look-ups and two git calls."""
+    return copy.deepcopy(_process_stamp())
 
 
 def _beta_evidence(dp, G, E, F):
@@ -235,11 +248,12 @@ def _synthesize(dp, G, E, Q, R, gamma_bound, gamma_printed=None):
     if gamma_printed is not None:
         checks["printed_bound"] = (float(gamma_printed), synth.status(gamma_printed))
     # Feasibility is monotone in gamma_2, so one second opinion at the largest unsolved bound covers both.
-    second = {}
+    # Only its status is recorded, so SCS solves in the background while CLARABEL goes on below.
+    pending = None
     unsolved = [(g, name) for name, (g, status) in checks.items() if status not in (ok, "infeasible")]
     if unsolved:
         g, name = max(unsolved)
-        second[name] = synth.status(g, solver="SCS")
+        pending = (name, synth.start_status(g, solver="SCS"))
     trail = [[g, st] for g, st in checks.values()]
     gamma_min, method = None, None
     if checks["computed_bound"][1] == ok:
@@ -261,6 +275,7 @@ def _synthesize(dp, G, E, Q, R, gamma_bound, gamma_printed=None):
     status_lqr, sol_lqr = lqr_only.solve(1.0)
     if sol_lqr is None:
         raise lmi_mod.SynthesisError(f"the LQR inequalities (42), (43) alone were not solved: status {status_lqr}")
+    second = {} if pending is None else {pending[0]: pending[1].result()}
     return {
         "gamma_2_bound": gamma_bound, "status_at_bound": checks["computed_bound"][1],
         "feasible_at_bound": checks["computed_bound"][1] == ok,
