@@ -192,6 +192,7 @@ class Synthesis:
         self.weight = cp.Parameter(nonneg=True, value=1.0)
         objective = self.gamma_sq if gamma_free else self.weight * cp.trace(self.Z)
         self.problem = cp.Problem(cp.Minimize(objective), cons)
+        self._other_problems = {}          # solver name -> the same problem, compiled for that solver
 
     def _require(self, gamma_free):
         if isinstance(self.gamma_sq, cp.Variable) != gamma_free:
@@ -218,15 +219,18 @@ class Synthesis:
         self.weight.value = 0.0
         return self._solve_status(solver)
 
-    def start_status(self, gamma_2, solver):
+    def start_status(self, gamma_2, solver=SOLVER):
         """:meth:`status` at ``gamma_2`` with ``solver``, its solve running in a background thread.
 
         The problem is compiled here, in the calling thread (cvxpy's compilation is not thread
-        safe), as a second ``cp.Problem`` over the same objective and constraints: compiling this
-        problem for another solver would discard its compiled CLARABEL form. Only the solver's call
-        runs in the thread, on the data compiled here, so later parameter changes do not reach it.
-        The data, the solver and its options are those of ``status(gamma_2, solver)``, hence so is
-        the status.
+        safe): for CLARABEL it is this problem, whose compiled form later solves reuse; for another
+        solver a second ``cp.Problem`` over the same objective and constraints, since compiling this
+        one for another solver would discard its compiled CLARABEL form. Only the solver's call runs
+        in the thread, on the data compiled here (later parameter changes do not reach it), with
+        ``Problem.solve``'s arguments (warm start on, not verbose, no options) and a fresh solver
+        cache: the data, solver and options of ``status(gamma_2, solver)``, hence its status.
+        (A cached CLARABEL solver is never reused anyway: Clarabel refuses data updates when its
+        presolve or chordal decomposition is on, and both are by default.)
 
         Returns
         -------
@@ -236,12 +240,17 @@ class Synthesis:
         self._require(gamma_free=False)
         self.gamma_sq.value = float(gamma_2) ** 2
         self.weight.value = 0.0
-        problem = cp.Problem(self.problem.objective, self.problem.constraints)
-        data, chain, inverse_data = problem.get_problem_data(solver=solver)
-        # Problem.solve's own call (warm_start=True, verbose=False, no options): the first solve of
-        # this problem object, so there is nothing to warm start from.
-        future = _executor().submit(chain.solve_via_data, problem, data, True, False, {})
+        if solver == SOLVER:
+            problem = self.problem
+        else:
+            problem = self._other_problems.setdefault(solver, cp.Problem(self.problem.objective, self.problem.constraints))
+        data, chain, inverse_data = problem.get_problem_data(solver=solver, solver_opts={})
+        future = _executor().submit(chain.solver.solve_via_data, data, True, False, {}, {})
         return PendingStatus(future, chain, inverse_data)
+
+    def compile(self, solver=SOLVER):
+        """Compile the problem for ``solver`` now (its solves then reuse it; the data are the same)."""
+        self.problem.get_problem_data(solver=solver, solver_opts={})
 
     def _solve_status(self, solver):
         """Solve the compiled problem; its cvxpy status, or "solver_error" when the solver gave up."""

@@ -244,22 +244,31 @@ def _synthesize(dp, G, E, Q, R, gamma_bound, gamma_printed=None):
     """
     synth = lmi_mod.Synthesis(dp, G, E, Q, R)
     ok = lmi_mod.ACCEPTED_STATUS
-    checks = {"computed_bound": (gamma_bound, synth.status(gamma_bound))}
+    # Only the statuses of the feasibility checks are recorded, so they solve in a background thread
+    # while this one compiles the other problems (cvxpy compiles in this thread only): the min gamma_2
+    # SDP, needed unless (37) is solved at the computed bound (compiled in any case, ~0.1-0.3 s), and
+    # the LQR-only problem.
+    pending = {"computed_bound": (gamma_bound, synth.start_status(gamma_bound))}
     if gamma_printed is not None:
-        checks["printed_bound"] = (float(gamma_printed), synth.status(gamma_printed))
-    # Feasibility is monotone in gamma_2, so one second opinion at the largest unsolved bound covers both.
-    # Only its status is recorded, so SCS solves in the background while CLARABEL goes on below.
-    pending = None
+        pending["printed_bound"] = (float(gamma_printed), synth.start_status(gamma_printed))
+    smallest = lmi_mod.Synthesis(dp, G, E, Q, R, gamma_free=True)
+    smallest.compile()
+    lqr_only = lmi_mod.Synthesis(dp, G, E, Q, R, include_37=False)
+    lqr_only.compile()
+    checks = {name: (g, job.result()) for name, (g, job) in pending.items()}
+    # Feasibility is monotone in gamma_2, so one second opinion at the largest unsolved bound covers both;
+    # it too solves in the background while CLARABEL goes on below.
+    second_opinion = None
     unsolved = [(g, name) for name, (g, status) in checks.items() if status not in (ok, "infeasible")]
     if unsolved:
         g, name = max(unsolved)
-        pending = (name, synth.start_status(g, solver="SCS"))
+        second_opinion = (name, synth.start_status(g, solver="SCS"))
     trail = [[g, st] for g, st in checks.values()]
     gamma_min, method = None, None
     if checks["computed_bound"][1] == ok:
         target = gamma_bound
     else:
-        status, gamma_min = lmi_mod.Synthesis(dp, G, E, Q, R, gamma_free=True).smallest_gamma_2()
+        status, gamma_min = smallest.smallest_gamma_2()
         trail.append([gamma_min, f"{status} (min gamma_2)"])
         method = "min gamma_2 SDP"
         if gamma_min is None:
@@ -271,11 +280,10 @@ def _synthesize(dp, G, E, Q, R, gamma_bound, gamma_printed=None):
     trail.append([target, f"{status} (min trace Z)"])
     if sol is None:
         raise lmi_mod.SynthesisError(f"min trace(Z) subject to (37), (42), (43) at gamma_2 = {target:.4g}: status {status}")
-    lqr_only = lmi_mod.Synthesis(dp, G, E, Q, R, include_37=False)
     status_lqr, sol_lqr = lqr_only.solve(1.0)
     if sol_lqr is None:
         raise lmi_mod.SynthesisError(f"the LQR inequalities (42), (43) alone were not solved: status {status_lqr}")
-    second = {} if pending is None else {pending[0]: pending[1].result()}
+    second = {} if second_opinion is None else {second_opinion[0]: second_opinion[1].result()}
     return {
         "gamma_2_bound": gamma_bound, "status_at_bound": checks["computed_bound"][1],
         "feasible_at_bound": checks["computed_bound"][1] == ok,
