@@ -6,8 +6,9 @@ Measures, each as the median over ``--repeats`` runs in this process:
 
 * ``build_design("synthesized")``: the whole pipeline (model, assumptions, UIO, the feasibility
   checks at both bounds and the SCS second opinion, the min gamma_2 SDP, min trace(Z), the
-  LQR-only problem, robustness figures, table), wall time and this process's CPU time (the CPU
-  time counts every thread: the SCS second opinion solves in a background thread);
+  LQR-only problem, robustness figures, table): wall time, this process's CPU time (every thread)
+  and the calling thread's CPU time (the feasibility checks and the SCS second opinion solve in a
+  background thread; with a free second core the wall time approaches the calling thread's);
 * one solve of (37), (41)-(43) at a fixed feasible gamma_2 (problem already compiled), the unit
   the fallback bisection repeats and the cost of the min trace(Z) solve;
 * the min gamma_2 SDP, built and compiled afresh each time as the pipeline does;
@@ -16,7 +17,8 @@ Measures, each as the median over ``--repeats`` runs in this process:
   later runs pay);
 * the breakdown of one full synthesis (median over the repeats of each part): cvxpy's compilation
   (``Problem.get_problem_data``, per solver), the solver calls (per solver; ``background`` is the
-  part that ran in the background thread), and everything else in the calling thread.
+  part that ran in the background thread), the calling thread's waits for the background, and
+  everything else in the calling thread.
 
 The first three and the breakdown bypass the cache (``use_cache=False``).
 
@@ -36,7 +38,7 @@ from collections import defaultdict
 import numpy as np
 
 from cosim.design import build_design
-from cosim.design.lmi import Synthesis
+from cosim.design.lmi import PendingStatus, Synthesis
 from cosim.design.model import augment, design_coordinates, load_design_model, to_design
 from cosim.design.uio import gain_G, normalise_E
 from cosim.infra.provenance import machine, stamp
@@ -52,24 +54,29 @@ def _median_s(fn, repeats):
 
 
 def _cpu_s(fn, repeats):
-    times = []
+    """Median (process CPU, calling-thread CPU) seconds of ``fn``."""
+    process, thread = [], []
     for _ in range(repeats):
-        t0 = time.process_time()
+        t0, m0 = time.process_time(), time.thread_time()
         fn()
-        times.append(time.process_time() - t0)
-    return statistics.median(times)
+        process.append(time.process_time() - t0)
+        thread.append(time.thread_time() - m0)
+    return statistics.median(process), statistics.median(thread)
 
 
 def breakdown(repeats):
     """Median seconds of each part of ``build_design("synthesized", use_cache=False)``: cvxpy
-    compilation and solver calls per solver (wrapped at ``Problem.get_problem_data`` and
-    ``SolvingChain.solve_via_data``), the rest of the calling thread, and the whole."""
+    compilation and solver calls per solver (wrapped at ``Problem.get_problem_data`` and at the
+    CLARABEL and SCS interfaces' ``solve_via_data``), the calling thread's waits for background
+    results (``PendingStatus.result``), the rest of the calling thread, and the whole."""
     import cvxpy as cp
-    from cvxpy.reductions.solvers.solving_chain import SolvingChain
+    from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
+    from cvxpy.reductions.solvers.conic_solvers.scs_conif import SCS
 
     main = threading.get_ident()
     parts = defaultdict(float)
-    orig_compile, orig_solve = cp.Problem.get_problem_data, SolvingChain.solve_via_data
+    orig_compile = cp.Problem.get_problem_data
+    orig_solve = {cls: cls.solve_via_data for cls in (CLARABEL, SCS)}
 
     def compile_(self, solver, *args, **kwargs):
         t0 = time.perf_counter()
@@ -78,16 +85,30 @@ def breakdown(repeats):
         finally:
             parts[f"compile {solver}"] += time.perf_counter() - t0
 
-    def solve(self, *args, **kwargs):
+    def solver_call(cls):
+        def solve(self, *args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return orig_solve[cls](self, *args, **kwargs)
+            finally:
+                where = "" if threading.get_ident() == main else " (background)"
+                parts[f"solve {self.name()}{where}"] += time.perf_counter() - t0
+        return solve
+
+    orig_result = PendingStatus.result
+
+    def result(self):
         t0 = time.perf_counter()
         try:
-            return orig_solve(self, *args, **kwargs)
+            return orig_result(self)
         finally:
-            where = "" if threading.get_ident() == main else " (background)"
-            parts[f"solve {self.solver.name()}{where}"] += time.perf_counter() - t0
+            parts["waiting for the background"] += time.perf_counter() - t0
 
     runs = []
-    cp.Problem.get_problem_data, SolvingChain.solve_via_data = compile_, solve
+    cp.Problem.get_problem_data = compile_
+    PendingStatus.result = result
+    for cls in orig_solve:
+        cls.solve_via_data = solver_call(cls)
     try:
         for _ in range(repeats):
             parts.clear()
@@ -99,7 +120,10 @@ def breakdown(repeats):
             run["total"] = total
             runs.append(run)
     finally:
-        cp.Problem.get_problem_data, SolvingChain.solve_via_data = orig_compile, orig_solve
+        cp.Problem.get_problem_data = orig_compile
+        PendingStatus.result = orig_result
+        for cls, fn in orig_solve.items():
+            cls.solve_via_data = fn
     keys = sorted({k for run in runs for k in run}, key=lambda k: (k == "total", k))
     return {k: statistics.median(run.get(k, 0.0) for run in runs) for k in keys}
 
@@ -133,7 +157,8 @@ def main(argv=None):
     parts = breakdown(args.repeats)
 
     result = {
-        "full_synthesis_s": {"median": full[0], "min": full[1], "max": full[2], "cpu_median": full_cpu},
+        "full_synthesis_s": {"median": full[0], "min": full[1], "max": full[2], "cpu_median": full_cpu[0],
+                             "calling_thread_cpu_median": full_cpu[1]},
         "one_lmi_solve_s": {"median": one[0], "min": one[1], "max": one[2], "gamma_2": gamma},
         "min_gamma_sdp_s": {"median": evp[0], "min": evp[1], "max": evp[2]},
         "paper_design_s": {"median": paper[0], "min": paper[1], "max": paper[2]},
@@ -143,7 +168,7 @@ def main(argv=None):
         "machine": machine(), **stamp(),
     }
     print(f"full synthesis  build_design('synthesized'): median {full[0]:.3f} s (min {full[1]:.3f}, max {full[2]:.3f}); "
-          f"CPU {full_cpu:.3f} s")
+          f"CPU {full_cpu[0]:.3f} s, of it {full_cpu[1]:.3f} s in the calling thread")
     print(f"one LMI solve   (37),(41)-(43) at gamma_2 = {gamma:.3f}: median {one[0] * 1e3:.1f} ms")
     print(f"min gamma_2 SDP (built, compiled, solved): median {evp[0] * 1e3:.1f} ms")
     print(f"paper gains     build_design('paper'): median {paper[0] * 1e3:.1f} ms")
