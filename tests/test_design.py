@@ -328,6 +328,21 @@ def test_min_gamma_sdp_agrees_with_the_feasibility_bisection(synthesized, plant)
     assert g_min * (1 - 1e-6) <= g_bisect <= g_min * (1 + 2 * GAMMA_BISECTION_RTOL)
 
 
+def test_background_status_is_the_status(synthesized, plant):
+    # The pipeline solves the feasibility checks and the SCS second opinion in a background thread on
+    # data compiled in the calling thread: the same status as solving in place.
+    model, _, coords, dp = plant
+    Ti = np.linalg.inv(coords.T_x)
+    args = (dp, synthesized["G"], synthesized["E"], Ti.T @ model.Q @ Ti, model.R)
+    feas = Synthesis(*args)
+    g_ok, g_bound = 1.05 * synthesized["solver"]["synthesis"]["smallest_feasible_gamma_2"], synthesized["gamma_2_bound"]
+    pending = [feas.start_status(g_ok), feas.start_status(g_bound), feas.start_status(g_bound, solver="SCS")]
+    got = [job.result() for job in pending]
+    assert got == [feas.status(g_ok), feas.status(g_bound), feas.status(g_bound, solver="SCS")]
+    assert got[0] == "optimal" and got[2] == "infeasible"
+    assert got[1] == synthesized["solver"]["synthesis"]["status_at_bound"]
+
+
 def test_inaccurate_solutions_are_refused(plant, monkeypatch):
     model, _, coords, dp = plant
     Ti = np.linalg.inv(coords.T_x)
