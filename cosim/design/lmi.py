@@ -19,8 +19,10 @@ Readings (stated, because the printed equations admit more than one):
 * ``beta <= BETA_MAX`` (our bound, see below).
 """
 
+import threading
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import control
@@ -44,6 +46,36 @@ SOLVER = "CLARABEL"
 
 class SynthesisError(RuntimeError):
     """The solver did not return an accurate solution."""
+
+
+_EXECUTOR = None
+_EXECUTOR_LOCK = threading.Lock()
+
+
+def _executor():
+    """One background thread for solver calls (SCS and CLARABEL release the GIL while they solve)."""
+    global _EXECUTOR
+    with _EXECUTOR_LOCK:
+        if _EXECUTOR is None:
+            _EXECUTOR = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cosim-lmi")
+        return _EXECUTOR
+
+
+class PendingStatus:
+    """A feasibility solve running in the background (:meth:`Synthesis.start_status`)."""
+
+    def __init__(self, future, chain, inverse_data):
+        self._future, self._chain, self._inverse = future, chain, inverse_data
+
+    def result(self):
+        """The cvxpy status string, "solver_error" when the solver gave up (as :meth:`Synthesis.status`)."""
+        try:
+            raw = self._future.result()
+        except cp.error.SolverError:
+            return "solver_error"
+        # What Problem.unpack_results does to the raw result, without writing the variables' values.
+        solution = self._chain.invert(raw, self._inverse)
+        return "solver_error" if solution.status in cp.settings.ERROR else solution.status
 
 
 def _sym(M):
@@ -160,6 +192,7 @@ class Synthesis:
         self.weight = cp.Parameter(nonneg=True, value=1.0)
         objective = self.gamma_sq if gamma_free else self.weight * cp.trace(self.Z)
         self.problem = cp.Problem(cp.Minimize(objective), cons)
+        self._other_problems = {}          # solver name -> the same problem, compiled for that solver
 
     def _require(self, gamma_free):
         if isinstance(self.gamma_sq, cp.Variable) != gamma_free:
@@ -185,6 +218,39 @@ class Synthesis:
         self.gamma_sq.value = float(gamma_2) ** 2
         self.weight.value = 0.0
         return self._solve_status(solver)
+
+    def start_status(self, gamma_2, solver=SOLVER):
+        """:meth:`status` at ``gamma_2`` with ``solver``, its solve running in a background thread.
+
+        The problem is compiled here, in the calling thread (cvxpy's compilation is not thread
+        safe): for CLARABEL it is this problem, whose compiled form later solves reuse; for another
+        solver a second ``cp.Problem`` over the same objective and constraints, since compiling this
+        one for another solver would discard its compiled CLARABEL form. Only the solver's call runs
+        in the thread, on the data compiled here (later parameter changes do not reach it), with
+        ``Problem.solve``'s arguments (warm start on, not verbose, no options) and a fresh solver
+        cache: the data, solver and options of ``status(gamma_2, solver)``, hence its status.
+        (A cached CLARABEL solver is never reused anyway: Clarabel refuses data updates when its
+        presolve or chordal decomposition is on, and both are by default.)
+
+        Returns
+        -------
+        PendingStatus
+            Its ``result()`` waits for the solve and returns the status.
+        """
+        self._require(gamma_free=False)
+        self.gamma_sq.value = float(gamma_2) ** 2
+        self.weight.value = 0.0
+        if solver == SOLVER:
+            problem = self.problem
+        else:
+            problem = self._other_problems.setdefault(solver, cp.Problem(self.problem.objective, self.problem.constraints))
+        data, chain, inverse_data = problem.get_problem_data(solver=solver, solver_opts={})
+        future = _executor().submit(chain.solver.solve_via_data, data, True, False, {}, {})
+        return PendingStatus(future, chain, inverse_data)
+
+    def compile(self, solver=SOLVER):
+        """Compile the problem for ``solver`` now (its solves then reuse it; the data are the same)."""
+        self.problem.get_problem_data(solver=solver, solver_opts={})
 
     def _solve_status(self, solver):
         """Solve the compiled problem; its cvxpy status, or "solver_error" when the solver gave up."""
