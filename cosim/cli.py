@@ -15,7 +15,7 @@ from cosim.infra.errors import InputError
 
 #: name -> one-line help. The module ``cosim.commands.<name>`` implements it.
 COMMANDS = {
-    "design": "synthesize the FTC gains on the design model and write a design artifact (JSON)",
+    "design": "synthesize the FTC gains on the design model (a design artifact, JSON), or the LQR baseline (--law lqr, TOML)",
     "trim": "trim the JSBSim airframe at the design point and print the trim state",
     "linearize": "linearize the JSBSim airframe at trim and compare with the paper's model",
     "run": "fly one scenario (TOML) and write a run folder",
