@@ -43,6 +43,8 @@ def shipped(tmp_path_factory):
     scen.mkdir()
     for entry in _committed()["scenarios"].values():
         shutil.copy(SCENARIOS / entry["scenario_file"], scen / entry["scenario_file"])
+    # The LQR scenarios name their controller file relative to themselves (../controllers/).
+    shutil.copytree(SCENARIOS.parent / "controllers", root / "controllers")
     proc = cosim("nightly", scen, "--out", root / "night", "--history", root / "h.sqlite", "--workers", 2)
     return {"root": root, "out": root / "night", "history": root / "h.sqlite", "proc": proc}
 

@@ -70,9 +70,10 @@ class PythonSpec:
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """An FMI co-simulation FMU: its file (absolute), SHA-256, and the variable mappings."""
+    """An FMI co-simulation FMU: its file (as written, and resolved), SHA-256, and the mappings."""
     signals: str
-    fmu: str
+    fmu: str                      # as the scenario wrote it
+    fmu_path: str                 # resolved against the scenario's folder (where, not what: not hashed)
     sha256: str
     inputs: tuple                 # ((variable, signal | (signals...)), ...)
     outputs: tuple                # ((command, "var" | "var[i]"), ...)
@@ -87,6 +88,11 @@ class FmuSpec:
 
     def parameter_map(self):
         return {var: _lists(value) for var, value in self.parameters}
+
+
+#: Spec fields that say where a kind's files are, not what flies: left out of the scenario's hash (like
+#: its ``source``), so a scenario copied elsewhere with its files keeps its hash.
+WHERE_FIELDS = ("source_dir", "fmu_path")
 
 
 def _tuples(value):
@@ -364,7 +370,7 @@ def _fmu(table, source, folder, rate_hz):
     inputs = {var: sig for var, sig in table.inputs.items()}
     check_fmu_controller(str(source), path, inputs, dict(table.outputs), dict(table.parameters), rate_hz)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    return FmuSpec(signals=table.signals, fmu=str(path.resolve()), sha256=digest,
+    return FmuSpec(signals=table.signals, fmu=table.fmu, fmu_path=str(path.resolve()), sha256=digest,
                    inputs=tuple((var, _tuples(sig)) for var, sig in inputs.items()),
                    outputs=tuple(table.outputs.items()),
                    parameters=tuple((var, _tuples(v)) for var, v in table.parameters.items()))

@@ -28,7 +28,7 @@ from cosim.config.models import (  # noqa: F401  (the names the rest of the code
     DESIGN_MASS_KG, DESIGN_VTAS_MPS, FAULT_KINDS, GAINS, NOISE_SIGNALS, PAPER_RHO, PREFILTERS, STOPS,
     SURFACES, TURBULENCE_KINDS, Bound)
 from cosim.config.controller_specs import (  # noqa: F401  (re-exported)
-    ControllerSpec, FmuSpec, PythonSpec, StateSpaceSpec, build_spec)
+    WHERE_FIELDS, ControllerSpec, FmuSpec, PythonSpec, StateSpaceSpec, build_spec)
 from cosim.config.names import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES, OUTPUT_NAMES
 from cosim.config.reference import FpaStep, ReferenceSpec, paper_fpa_series  # noqa: F401  (re-exported)
 from cosim.config.schema import first_error
@@ -200,6 +200,8 @@ class Scenario:
         d.pop("overrides")
         # Keys added after baselines were accepted are left out at their default, so a scenario that
         # does not use them keeps its hash (and its baseline and history).
+        for key in WHERE_FIELDS:
+            d["controller"].pop(key, None)
         for table, key, default in _LATER_DEFAULTS:
             if d[table].get(key, default) == default:
                 d[table].pop(key, None)

@@ -33,9 +33,9 @@ def build_controller(spec, design, trim, rate_hz, vtas_ref_mps=None):
         from cosim.config.fmu_check import check_fmu_controller
         from cosim.controllers.fmu import FmuController
 
-        plan = check_fmu_controller(spec.fmu, Path(spec.fmu), spec.input_map(), spec.output_map(),
+        plan = check_fmu_controller(spec.fmu_path, Path(spec.fmu_path), spec.input_map(), spec.output_map(),
                                     spec.parameter_map(), int(rate_hz))
-        inner = FmuController(Path(spec.fmu), plan, int(rate_hz), spec.parameter_map())
+        inner = FmuController(Path(spec.fmu_path), plan, int(rate_hz), spec.parameter_map())
     else:
         raise ValueError(f"unknown controller kind {spec.kind!r}")
     return DeviationController(inner, trim) if spec.signals == "deviation" else inner
@@ -90,7 +90,7 @@ def describe(controller, spec):
         info["discretization"] = ("exact zero-order hold on the inputs (expm)" if spec.dt_s is None
                                   else f"discrete system, dt = {spec.dt_s:g} s")
     if spec.kind == "fmu":
-        info.update(fmu=spec.fmu, sha256=spec.sha256)
+        info.update(fmu=spec.fmu_path, sha256=spec.sha256)
     if spec.kind == "python":
         info["class"] = spec.class_ref
     return info
