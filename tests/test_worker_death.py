@@ -17,6 +17,7 @@ import pytest
 
 from cosim import PROJECT_ROOT
 from cosim.infra.parallel import PARENT_POLL_S, WorkerPool
+from processes import signal_when
 from shortened import copy_shortened
 
 pytestmark = pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the workers through /proc")
@@ -81,30 +82,26 @@ def _flying_workers(pid):
     return flying
 
 
-def _kill_parent_and_watch(cmd, workers=2, cwd=PROJECT_ROOT):
-    """Start ``cmd``, wait until ``workers`` of its workers fly, kill -9 it; return the processes it had
-    started that still run ``GONE_WITHIN_S`` later (killing those, so a failure leaves nothing behind)."""
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + START_WITHIN_S
-        while len(_flying_workers(proc.pid)) < workers:
-            assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "the workers did not start flying"
-            time.sleep(0.1)
-        started = _children(proc.pid)   # the workers and multiprocessing's resource tracker
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    deadline = time.monotonic() + GONE_WITHIN_S
+def _survivors(started, within_s):
+    """The processes of ``started`` (``{pid: start time}``) still running ``within_s`` seconds from now
+    (they are killed then, so a failure leaves nothing behind)."""
+    deadline = time.monotonic() + within_s
     while time.monotonic() < deadline and any(_alive(p, t) for p, t in started.items()):
         time.sleep(0.05)
     survivors = [p for p, t in started.items() if _alive(p, t)]
     for pid in survivors:
         os.kill(pid, signal.SIGKILL)
-    return started, survivors
+    return survivors
+
+
+def _kill_parent_and_watch(cmd, workers=2):
+    """Start ``cmd``, wait until ``workers`` of its workers fly, kill -9 it; return the processes it had
+    started and those of them that still run ``GONE_WITHIN_S`` later."""
+    def flying(proc):   # the workers and multiprocessing's resource tracker, once enough workers fly
+        return len(_flying_workers(proc.pid)) >= workers and _children(proc.pid)
+
+    started, _ = signal_when(cmd, flying, within_s=START_WITHIN_S, what="the workers start flying")
+    return started, _survivors(started, GONE_WITHIN_S)
 
 
 @pytest.fixture(scope="module")
@@ -156,9 +153,7 @@ def test_workers_started_from_a_helper_thread_die_with_their_parent():
     """PDEATHSIG would fire when the helper thread that started them ends (it waits until they are
     up, so they are still its children then), so these workers watch their parent's pid: the very
     processes it started must outlive the thread, and still die soon after the parent."""
-    proc = subprocess.Popen([sys.executable, "-c", HELPER_THREAD_PARENT], cwd=PROJECT_ROOT,
-                            stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(PROJECT_ROOT)))
-    try:
+    def outliving_the_thread(proc):
         pids = [int(p) for p in proc.stdout.readline().split()]
         assert len(pids) == 2, "the parent did not report its two workers"
         workers = {pid: _stat(pid)[2] for pid in pids}
@@ -166,20 +161,13 @@ def test_workers_started_from_a_helper_thread_die_with_their_parent():
         assert all(_alive(p, t) for p, t in workers.items())
         started = _children(proc.pid)
         assert set(workers) <= set(started)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        return started
+
+    started, _ = signal_when([sys.executable, "-c", HELPER_THREAD_PARENT], outliving_the_thread,
+                             within_s=START_WITHIN_S, what="the parent reports its workers", stdout=subprocess.PIPE,
+                             stderr=None, env=dict(os.environ, PYTHONPATH=str(PROJECT_ROOT)))
     # The poll interval plus the same teardown margin as above.
-    deadline = time.monotonic() + PARENT_POLL_S + GONE_WITHIN_S
-    while time.monotonic() < deadline and any(_alive(p, t) for p, t in started.items()):
-        time.sleep(0.05)
-    survivors = [p for p, t in started.items() if _alive(p, t)]
-    for pid in survivors:
-        os.kill(pid, signal.SIGKILL)
-    assert survivors == []
+    assert _survivors(started, PARENT_POLL_S + GONE_WITHIN_S) == []
 
 
 def test_a_pool_made_in_a_thread_that_ended_still_runs_its_tasks_on_the_same_workers():
@@ -230,19 +218,8 @@ def test_a_killed_campaign_leaves_nothing_of_its_own_on_a_dask_cluster(scenarios
            "--scheduler", dask_cluster.scheduler_address, "--no-progress"]
     with Client(dask_cluster.scheduler_address, timeout=30) as client:
         before = set(client.run_on_scheduler(_ours_on_scheduler)["clients"])
-        proc = subprocess.Popen(cmd, cwd=PROJECT_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        try:
-            deadline = time.monotonic() + START_WITHIN_S
-            while not client.run_on_scheduler(_ours_on_scheduler)["processing"]:
-                assert proc.poll() is None, proc.stderr.read().decode()
-                assert time.monotonic() < deadline, "the campaign's runs did not start on the cluster"
-                time.sleep(0.2)
-            proc.send_signal(signal.SIGKILL)
-            proc.wait(timeout=10)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+        signal_when(cmd, lambda proc: client.run_on_scheduler(_ours_on_scheduler)["processing"], poll_s=0.2,
+                    within_s=START_WITHIN_S, what="the campaign's runs start on the cluster")
         # The scheduler sees the closed connection at once and forgets the client's tasks; the bound is
         # the same teardown margin as for the local workers.
         deadline = time.monotonic() + GONE_WITHIN_S
