@@ -4,6 +4,8 @@ import dask
 import pytest
 from distributed import LocalCluster
 
+from test_nightly_helpers import fly_short_night
+
 
 @pytest.fixture(scope="session")
 def dask_cluster():
@@ -17,3 +19,16 @@ def dask_cluster():
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=":0") as cluster:   # any free port: no clash with others
             yield cluster
+
+
+@pytest.fixture(scope="session")
+def short_night(tmp_path_factory):
+    """One real short night with a validity sweep (:func:`test_nightly_helpers.fly_short_night`), flown
+    once for every module that reads it: test_nightly_cli, test_browser_reports, test_history_corruption
+    and test_validity_sweep. A night costs a minute or more, most of it its reports and index, so each
+    of those files flying its own cost several minutes.
+
+    Read only: a test that changes the history or a baseline works on its own copy (the history is
+    copied with ``shutil.copy``, the night folder is only read).
+    """
+    return fly_short_night(tmp_path_factory.mktemp("short_night"))

@@ -5,7 +5,9 @@ fails, not skips, when it is missing. Each page is loaded inside a frame of a sm
 reads the frame's DOM after load (file pages are one origin with --allow-file-access-from-files) and
 writes what it found into its own DOM, which ``--dump-dom`` prints.
 
-Budget: one short night with one scenario and a two-point sweep (~15 s), three browser loads (~1 s each).
+The pages are the session's shared short night (tests/conftest.py, ``short_night``: five scenarios and
+a three-point validity sweep), flown once for this file and three others. Budget: three browser loads
+(~1 s each) beside the shared night.
 """
 
 import json
@@ -16,8 +18,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.nightly.run import run_night
-from test_nightly_helpers import summary, write_scenario
+from test_nightly_helpers import SWEEP_AMPLITUDES_DEG, summary
 
 CHROMIUM = Path("/usr/bin/chromium")
 
@@ -59,31 +60,30 @@ def render(page, tmp_path):
     return json.loads(match.group(1).replace("&quot;", '"').replace("&amp;", "&"))
 
 
+#: The run report and validity section opened: a case that flies and passes, as a user opens first.
+CASE = "clean_a"
+
+
 @pytest.fixture(scope="module")
-def night(tmp_path_factory):
-    root = tmp_path_factory.mktemp("browser")
-    write_scenario(root / "scenarios", "browser_case", {"fpa_max_error_deg": 5.0})
-    # a two-point amplitude sweep puts the validity envelope figure on the index too
-    run_night(root / "scenarios", root / "night", root / "history.sqlite", workers=2,
-              sweep={"scenario": "browser_case", "key": "reference.fpa[0].fpa_deg", "amplitudes": (0.5, 3.0),
-                     "bound_deg": 0.3})
-    return root
+def night(short_night):
+    assert short_night["proc"].returncode == 1, short_night["proc"].stderr   # the broken case fails it
+    return short_night["out"]
 
 
 def test_index_renders_its_table_and_figures(night, tmp_path):
-    seen = render(night / "night" / "index.html", tmp_path)
-    data, by_name = summary(night / "night")
+    seen = render(night / "index.html", tmp_path)
+    data, by_name = summary(night)
     assert seen["title"].startswith("cosim nightly")
-    assert seen["scenario_rows"] == len(by_name) == 1
-    assert seen["links"] == [by_name["browser_case"]["report"]]
-    assert seen["sweep_rows"] == 1 + 2                  # header and the two sweep points
+    assert seen["scenario_rows"] == len(by_name) == 5
+    assert seen["links"] == [s["report"] for s in data["scenarios"]] and all(seen["links"])   # row order
+    assert seen["sweep_rows"] == 1 + len(SWEEP_AMPLITUDES_DEG)        # header and the sweep points
     # the validity bar chart, the envelope figure and one trend plot per recorded metric
     assert seen["images"] >= 3 and seen["loaded"] == seen["images"] == seen["data_images"]
 
 
 def test_run_report_renders_its_tables_and_figures(night, tmp_path):
-    _, by_name = summary(night / "night")
-    seen = render(night / "night" / by_name["browser_case"]["report"], tmp_path)
+    _, by_name = summary(night)
+    seen = render(night / by_name[CASE]["report"], tmp_path)
     assert seen["tables"] >= 1 and seen["table_rows"] >= 2
     assert seen["images"] >= 1 and seen["loaded"] == seen["images"] == seen["data_images"]
 
@@ -91,8 +91,8 @@ def test_run_report_renders_its_tables_and_figures(night, tmp_path):
 def test_validity_section_renders(night, tmp_path):
     from cosim.report.validity_figures import validity_section_html
 
-    _, by_name = summary(night / "night")
-    table = pd.read_parquet(night / "night" / by_name["browser_case"]["run_dir"] / "timeseries.parquet")
+    _, by_name = summary(night)
+    table = pd.read_parquet(night / by_name[CASE]["run_dir"] / "timeseries.parquet")
     page = tmp_path / "validity.html"
     page.write_text("<!DOCTYPE html><html><head><title>validity</title></head><body>"
                     + validity_section_html(table) + "</body></html>", encoding="utf-8")

@@ -1,9 +1,11 @@
 """A damaged nightly history: refused up front and left untouched; damaged mid-night, the night's
 results are kept and the night says it did not complete.
 
-Every history here is a real one, written by a real night on the JSBSim airframe (two shipped scenarios
-shortened to 20 s: nominal and stab_runaway, whose runaway starts at 15 s). Budget: two nights of
-~20 s each on two workers, plus a few one-second refusals.
+Every history here is a real one, written by a real night on the JSBSim airframe: a copy of the
+session's shared short night's (tests/conftest.py, ``short_night``), which only needs to be a sound
+history with a night's rows in it. The night this file flies itself, damaged midway, flies two shipped
+scenarios shortened to 20 s: nominal and stab_runaway, whose runaway starts at 15 s. Budget: that
+night (~30 s on two workers) plus a few one-second refusals, beside the shared night.
 """
 
 import json
@@ -23,14 +25,14 @@ DURATION_S = 20.0
 
 
 @pytest.fixture(scope="module")
-def real_night(tmp_path_factory):
-    """One real night: its scenario folder, output folder and the history file it wrote."""
+def real_night(short_night, tmp_path_factory):
+    """A real night's history (copied here from the shared night's) and output folder, and a scenario
+    folder of two shortened shipped cases for the nights this file starts."""
     root = tmp_path_factory.mktemp("history_corruption")
-    scen = copy_shortened(["nominal", "stab_runaway"], root / "scenarios", DURATION_S)
     history = root / "history.sqlite"
-    proc = cosim("nightly", scen, "--out", root / "night1", "--history", history, "--workers", 2)
-    assert proc.returncode == 0, proc.stderr   # both shortened cases pass: a clean night to damage
-    return {"root": root, "scen": scen, "history": history, "out": root / "night1"}
+    shutil.copy(short_night["history"], history)
+    scen = copy_shortened(["nominal", "stab_runaway"], root / "scenarios", DURATION_S)
+    return {"root": root, "scen": scen, "history": history, "out": short_night["out"]}
 
 
 def _page_size_and_root(path, table):

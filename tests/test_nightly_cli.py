@@ -1,7 +1,8 @@
 """The nightly suite end to end on the real airframe: thresholds, expected failures, baseline
 acceptance, golden-series regression, a changed time grid and an interrupted night.
 
-Budget: the whole file flies three short nights (6 s scenarios, two workers), about a minute.
+Night 1 is the session's shared short night (tests/conftest.py, ``short_night``: five 6 s scenarios on
+two workers); this file adds two short nights of its own. Budget: about a minute beside the shared night.
 """
 
 import shutil
@@ -9,37 +10,29 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from cosim import PROJECT_ROOT
 from cosim.nightly.history import History
 from cosim.infra.units import RAD_PER_DEG
-from test_nightly_helpers import cosim, summary, write_scenario
-
-GENEROUS = {"fpa_max_error_deg": 5.0}      # a 1 deg step tracked within 5 deg: met by any flight that holds
-BROKEN = {"fpa_max_error_deg": 1e-6}        # no flight tracks a 1 deg step within a micro-degree
+from processes import signal_when
+from test_nightly_helpers import GENEROUS, cosim, summary, write_scenario
 
 
 @pytest.fixture(scope="module")
-def night1(tmp_path_factory):
-    """Night 1: two clean cases, one broken threshold, an expected failure and an unexpected pass."""
+def night1(short_night, tmp_path_factory):
+    """Night 1: two clean cases, one broken threshold, an expected failure and an unexpected pass.
+
+    The shared night, read as it is; its history is copied here, so the baseline accepted below and the
+    nights after it write this module's copy, and the baseline goes to this module's own folder (not the
+    committed baselines/: the test accepts its own).
+    """
     root = tmp_path_factory.mktemp("nightly")
-    scen = root / "scenarios"
-    write_scenario(scen, "clean_a", GENEROUS)
-    write_scenario(scen, "clean_b", GENEROUS)
-    write_scenario(scen, "broken", BROKEN)
-    write_scenario(scen, "known_limit", BROKEN, expect="tracks a 1 deg step within 1e-6 deg: it cannot")
-    write_scenario(scen, "maybe_fixed", GENEROUS, expect="was thought to fail; it flies fine")
     history = root / "history.sqlite"
-    base_root = root / "baselines"     # not the committed baselines/: the test accepts its own
-    proc = cosim("nightly", scen, "--out", root / "night1", "--history", history, "--workers", 2,
-                 "--baseline-root", base_root)
-    return {"root": root, "scen": scen, "history": history, "out": root / "night1", "proc": proc,
-            "base_root": base_root}
+    shutil.copy(short_night["history"], history)
+    return {**short_night, "root": root, "history": history, "base_root": root / "baselines"}
 
 
 def test_broken_threshold_fails_the_night_with_the_reason_in_summary(night1):
@@ -147,21 +140,16 @@ def test_interrupted_night_is_partial_and_left_out_of_trends(night2):
     out3 = night2["root"] / "night3"
     cmd = [sys.executable, "-m", "cosim", "nightly", str(night2["scen2"]), "--out", str(out3),
            "--history", str(night2["history"]), "--baseline-root", str(night2["base_root"]), "--workers", "1"]
-    proc = subprocess.Popen(cmd, cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 300     # a guard against a hung child, not a timing assertion
-        while time.monotonic() < deadline and proc.poll() is None:
-            with sqlite3.connect(night2["history"], timeout=30) as db:
-                if db.execute("SELECT COUNT(*) FROM results WHERE night_id = 3").fetchone()[0] >= 1:
-                    break
-            time.sleep(0.05)
-        assert proc.poll() is None, "the night ended before it could be interrupted"
-        proc.send_signal(signal.SIGINT)         # Ctrl-C while the second scenario flies
-        proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode != 0
+
+    def first_result_recorded(proc):
+        with sqlite3.connect(night2["history"], timeout=30) as db:
+            return db.execute("SELECT COUNT(*) FROM results WHERE night_id = 3").fetchone()[0] >= 1
+
+    # Ctrl-C while the second scenario flies; 300 s guards against a hung child, not a timing assertion.
+    _, returncode = signal_when(cmd, first_result_recorded, sig=signal.SIGINT, within_s=300, poll_s=0.05,
+                                exit_within_s=120, what="the first result of the night to interrupt",
+                                stderr=subprocess.DEVNULL)
+    assert returncode != 0
     with History(night2["history"]) as h:
         night = h.night(3)
         assert night["state"] == "partial" and "interrupted after 1 of 2" in night["note"]

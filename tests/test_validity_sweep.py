@@ -1,6 +1,9 @@
 """Linearization validity on real flights: the band exit on a real run table, and the amplitude sweep.
 
-Budget: three 6 s flights of the airframe on two workers (~15 s).
+The sweep is the one the session's shared short night flies after its scenarios (tests/conftest.py,
+``short_night``: ``nightly --sweep clean_a``, three 6 s flights on two workers through
+:func:`cosim.runs.sweep.run_sweep`), read back from the night's summary and its sweep folder.
+Budget: reading files, beside the shared night.
 """
 
 import json
@@ -11,25 +14,25 @@ import pytest
 
 from cosim.infra.units import DEG_PER_RAD
 from cosim.analysis.validity import DEFAULT_BOUND_DEG, departure
-from cosim.runs.sweep import run_sweep
-from test_nightly_helpers import write_scenario
-
-AMPLITUDES_DEG = (0.5, 2.0, 6.0)
+from test_nightly_helpers import SWEEP_AMPLITUDES_DEG as AMPLITUDES_DEG, summary
 
 
 @pytest.fixture(scope="module")
-def sweep(tmp_path_factory):
-    root = tmp_path_factory.mktemp("sweep")
-    path = write_scenario(root, "sweep_base", {"fpa_max_error_deg": 20.0})
-    return run_sweep(path, "reference.fpa[0].fpa_deg", AMPLITUDES_DEG, root / "out", workers=2), root
+def sweep(short_night):
+    """The sweep's result as run_sweep wrote it (sweep.json, NaN kept), and the night's summary."""
+    path = short_night["out"] / "validity_sweep" / "sweep.json"
+    assert path.exists(), short_night["proc"].stderr
+    return json.loads(path.read_text()), summary(short_night["out"])[0]
 
 
 def test_sweep_flies_every_amplitude_and_writes_its_summary(sweep):
-    result, root = sweep
+    result, night = sweep
+    assert result["key"] == "reference.fpa[0].fpa_deg"
     assert [p["amplitude"] for p in result["points"]] == list(AMPLITUDES_DEG)
     assert all(p["status"] in ("ok", "diverged") for p in result["points"]), result["points"]
-    saved = json.loads((root / "out" / "sweep.json").read_text())
-    assert saved["envelope"] == result["envelope"] and saved["bound_deg"] == DEFAULT_BOUND_DEG
+    recorded = night["validity_sweep"]               # what the night shows in its index
+    assert recorded["envelope"] == result["envelope"] and result["bound_deg"] == DEFAULT_BOUND_DEG
+    assert recorded["bound_deg"] == DEFAULT_BOUND_DEG
 
 
 def test_prediction_error_grows_with_amplitude(sweep):
