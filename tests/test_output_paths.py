@@ -10,11 +10,10 @@ import dataclasses
 import hashlib
 import json
 import os
-import signal
+import shutil
 import stat
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -24,6 +23,7 @@ from cosim.infra.outputs import (_host_tag, atomic_folder, atomic_path, clean_st
                            swap_folder)
 from cosim.runs.runner import default_run_dir
 from cosim.config.scenario import load_scenario
+from processes import signal_when
 
 SCEN = PROJECT_ROOT / "scenarios"
 #: A run takes ~5 s alone and ~15 s with its report on this 2-core machine; under the load of a full
@@ -36,14 +36,30 @@ def _cosim(*args, cwd=PROJECT_ROOT):
                           text=True, timeout=TIMEOUT_S)
 
 
-@pytest.fixture
-def short(tmp_path):
-    """stab_runaway cut to 4 s with no reference step, named "short"."""
+def _write_short(folder):
+    """stab_runaway cut to 4 s with no reference step, named "short", written into ``folder``."""
     text = (SCEN / "stab_runaway.toml").read_text()
     text = text.replace("duration_s = 60.0", "duration_s = 4.0").split("[[reference.fpa]]")[0]
-    path = tmp_path / "short.toml"
+    path = folder / "short.toml"
     path.write_text(text.replace('name = "stab_runaway"', 'name = "short"'))
     return path
+
+
+@pytest.fixture
+def short(tmp_path):
+    return _write_short(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def previous_run(tmp_path_factory):
+    """A run folder of "short" as ``cosim run`` wrote it, report.html included, flown once for the
+    tests that need a previous run folder to replace or to keep; each copies it to where it wants it
+    (a copy holds the same files and marker, so the harness sees the run folder it wrote)."""
+    root = tmp_path_factory.mktemp("previous_run")
+    proc = _cosim("run", _write_short(root), "--out", root / "run")
+    assert proc.returncode in (0, 1), proc.stderr                       # flown (thresholds aside)
+    assert "report.html" in os.listdir(root / "run")
+    return root / "run"
 
 
 def _snapshot(root):
@@ -170,10 +186,9 @@ def test_force_writes_the_run_into_a_users_folder_and_keeps_every_file(short, tm
     assert _snapshot(user) == after
 
 
-def test_a_previous_run_folder_is_replaced(short, tmp_path):
+def test_a_previous_run_folder_is_replaced(short, previous_run, tmp_path):
     out = tmp_path / "run"
-    first = _cosim("run", short, "--out", out)                          # with its report.html
-    assert first.returncode in (0, 1), first.stderr                     # flown (thresholds aside)
+    shutil.copytree(previous_run, out)                                  # with its report.html
     assert is_output(out, "run")
     inode = os.stat(out).st_ino
     second = _cosim("run", short, "--out", out, "--no-report")
@@ -196,35 +211,27 @@ def _dead_pid():
     return int(proc.stdout)
 
 
-def test_a_killed_write_leaves_no_stale_partial_after_the_next_run(short, tmp_path):
+def test_a_killed_write_leaves_no_stale_partial_after_the_next_run(short, previous_run, tmp_path):
     """kill -9 of a real run while it writes its folder; the next run to the same folder removes the
     dead writer's partial folder and nothing else."""
     runs = tmp_path / "runs"
     out = runs / "short"
-    first = _cosim("run", short, "--out", out, "--no-report")
-    assert first.returncode in (0, 1), first.stderr
+    runs.mkdir()
+    shutil.copytree(previous_run, out)                                  # the folder the killed run would replace
     kept = _snapshot(out)
     (runs / ".x.partial").mkdir()                                       # not the harness's: no mark
     (runs / ".x.partial" / "keep.txt").write_text("mine\n")
     (runs / ".short.abcd1234.partial").mkdir()                           # unmarked, though named alike
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(short), "--out", str(out)],
-                            cwd=PROJECT_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        partial = None
-        deadline = time.monotonic() + TIMEOUT_S
-        while partial is None and proc.poll() is None and time.monotonic() < deadline:
-            for name in os.listdir(runs):
-                # The table is written first; the report, seconds long, follows: kill in between.
-                if name.startswith(".short.cosim-") and (runs / name / "timeseries.parquet").exists():
-                    partial = runs / name
-            time.sleep(0.01)
-        assert partial is not None, "the run finished (or hung) before its write phase was seen"
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    def writing(proc):
+        for name in os.listdir(runs):
+            # The table is written first; the report, seconds long, follows: kill in between.
+            if name.startswith(".short.cosim-") and (runs / name / "timeseries.parquet").exists():
+                return runs / name
+        return None
+
+    partial, _ = signal_when([sys.executable, "-m", "cosim", "run", str(short), "--out", str(out)], writing,
+                             within_s=TIMEOUT_S, poll_s=0.01, what="the run's write phase", exit_within_s=60,
+                             stderr=subprocess.DEVNULL)
     assert partial.exists()                                             # the kill left it ...
     assert _snapshot(out) == kept                                       # ... and the old folder whole
     again = _cosim("run", short, "--out", out, "--no-report")
