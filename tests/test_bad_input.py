@@ -1,19 +1,28 @@
 """Bad input through the real CLI: one line on stderr naming the file (and the key), exit status 2,
 no traceback, nothing written.
 
-Each case is a real file handed to ``python -m cosim run`` or ``campaign`` in a subprocess. The
-"cannot be read" case needs a file the process may not read; the tests run as root, whom
+Each case is a real file handed to ``python -m cosim run``, ``design`` or ``campaign`` in a subprocess.
+The "cannot be read" case needs a file the process may not read; the tests run as root, whom
 ``chmod 000`` does not stop (CAP_DAC_OVERRIDE), so that subprocess is started through ``setpriv``
 with CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH dropped from its bounding set: root then obeys the
 file's mode bits. (Running it as ``nobody`` is not possible here: the interpreter lives under
 /root, which only root may enter.) A read that fails with an I/O error uses ``/proc/self/mem``, a
 regular file whose read at offset 0 fails with EIO.
+
+Every case is one entry of :data:`REFUSALS` and one parametrized test of :func:`_refused`'s checks. The
+subprocesses, one per case, each with its own folder, are started together by the module's
+``refusals`` fixture, as many at a time as there are cores: each spends its second or two starting
+Python and importing the harness, so one after another they took a minute or more. Each case still
+checks that nothing appeared or vanished in its folder or under reports/ while it ran; with the
+cases side by side a write by any of them shows in every case running then, so a write cannot hide.
 """
 
 import os
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import pytest
 
@@ -65,72 +74,106 @@ def _scenario(tmp_path, old=None, new=None, name="x.toml"):
     return path
 
 
+class Command(NamedTuple):
+    """One case's command line and what its one line of stderr must name."""
+
+    args: tuple            # the arguments after ``python -m cosim``
+    source: object         # the file (or option) the line names
+    parts: tuple           # further text the line contains: the key, the reason
+    prefix: tuple = ()     # a command the interpreter is started through (setpriv)
+
+
+#: Case name -> a function that writes the case's input into a folder and returns its Command (or
+#: None when this machine cannot stage it: the test then skips, saying why).
+REFUSALS = {}
+
+
+def refusal(name):
+    def register(build):
+        assert name not in REFUSALS, name
+        REFUSALS[name] = build
+        return build
+    return register
+
+
 # ---------------------------------------------------------------------------------------------
 # Files that cannot be read as TOML
 
-def test_binary_scenario_file(tmp_path):
-    path = tmp_path / "x.toml"
+@refusal("binary scenario file")
+def _(folder):
+    path = folder / "x.toml"
     path.write_bytes(bytes(range(256)) * 4)
-    _refused(_cli("run", path, "--out", tmp_path / "run", watch=tmp_path), path, "not a UTF-8 text file")
+    return Command(("run", path, "--out", folder / "run"), path, ("not a UTF-8 text file",))
 
 
-def test_non_utf8_scenario_file(tmp_path):
-    path = tmp_path / "x.toml"
+@refusal("non-UTF-8 scenario file")
+def _(folder):
+    path = folder / "x.toml"
     path.write_bytes(BASE.replace('name = "stab_runaway"', 'name = "caf\xe9"').encode("latin-1"))
-    _refused(_cli("run", path, "--out", tmp_path / "run", watch=tmp_path), path, "not a UTF-8 text file")
+    return Command(("run", path, "--out", folder / "run"), path, ("not a UTF-8 text file",))
 
 
-def test_nul_bytes_in_a_utf8_file(tmp_path):
-    path = tmp_path / "x.toml"
+@refusal("NUL bytes in a UTF-8 file")
+def _(folder):
+    path = folder / "x.toml"
     path.write_bytes(b"\x00" * 64 + BASE.encode())
-    _refused(_cli("run", path, "--out", tmp_path / "run", watch=tmp_path), path, "NUL bytes")
+    return Command(("run", path, "--out", folder / "run"), path, ("NUL bytes",))
 
 
-def test_directory_given_as_scenario(tmp_path):
-    folder = tmp_path / "folder.toml"
-    folder.mkdir()
-    _refused(_cli("run", folder, "--out", tmp_path / "run", watch=tmp_path), folder, "is a directory")
+@refusal("directory given as scenario")
+def _(folder):
+    directory = folder / "folder.toml"
+    directory.mkdir()
+    return Command(("run", directory, "--out", folder / "run"), directory, ("is a directory",))
 
 
-def test_fifo_given_as_scenario(tmp_path):
-    fifo = tmp_path / "pipe.toml"
+@refusal("FIFO given as scenario")
+def _(folder):
+    fifo = folder / "pipe.toml"
     os.mkfifo(fifo)
     # Opened without blocking and refused: a FIFO with no writer must not hang the loader.
-    _refused(_cli("run", fifo, "--out", tmp_path / "run", watch=tmp_path), fifo, "not a regular file")
+    return Command(("run", fifo, "--out", folder / "run"), fifo, ("not a regular file",))
 
 
-def test_unreadable_scenario_file(tmp_path):
+@refusal("unreadable scenario file")
+def _(folder):
     if shutil.which("setpriv") is None:
-        pytest.skip("setpriv (util-linux) is needed to drop CAP_DAC_OVERRIDE")
-    path = _scenario(tmp_path)
-    path.chmod(0)
+        return None
+    path = _scenario(folder)
+    path.chmod(0)            # given back its mode by the fixture, so pytest can remove it
     drop = "-dac_override,-dac_read_search"
-    proc = _cli("run", path, "--out", tmp_path / "run", watch=tmp_path,
-                prefix=("setpriv", f"--bounding-set={drop}", f"--inh-caps={drop}"))
-    _refused(proc, path, "permission denied")
-    path.chmod(0o644)        # so the fixture (and pytest) can look at it again
+    return Command(("run", path, "--out", folder / "run"), path, ("permission denied",),
+                   prefix=("setpriv", f"--bounding-set={drop}", f"--inh-caps={drop}"))
 
 
-def test_read_that_fails_with_an_io_error(tmp_path):
-    _refused(_cli("run", "/proc/self/mem", "--out", tmp_path / "run", watch=tmp_path), "/proc/self/mem",
-             "cannot be read", "Input/output error")
+@refusal("read that fails with an I/O error")
+def _(folder):
+    return Command(("run", "/proc/self/mem", "--out", folder / "run"), "/proc/self/mem",
+                   ("cannot be read", "Input/output error"))
 
 
-def test_binary_design_model(tmp_path):
-    path = tmp_path / "model.toml"
+@refusal("binary design model")
+def _(folder):
+    path = folder / "model.toml"
     path.write_bytes(b"\xff\xfe\x00\x01" * 100)
-    _refused(_cli("design", "--model", path, "--out", tmp_path / "design.json", watch=tmp_path), path, "not a UTF-8 text file")
+    return Command(("design", "--model", path, "--out", folder / "design.json"), path, ("not a UTF-8 text file",))
 
 
-@pytest.mark.parametrize("content", [b"\x89PNG\r\n\x1a\n\x00\x00", b'{"A": [[1, 2], [3', b"[1, 2, 3]",
-                                     b'{"A": "not a matrix"}'], ids=["binary", "truncated", "not-object",
-                                                                     "not-matrix"])
-def test_garbage_design_artifact(tmp_path, content):
-    artifact = tmp_path / "design.json"
-    artifact.write_bytes(content)
-    path = _scenario(tmp_path, 'gains = "paper"', f'artifact = "{artifact}"')
-    line = _refused(_cli("run", path, "--out", tmp_path / "run", watch=tmp_path), path, "controller.artifact")
-    assert str(artifact) in line
+GARBAGE_ARTIFACTS = {"binary": b"\x89PNG\r\n\x1a\n\x00\x00", "truncated": b'{"A": [[1, 2], [3',
+                     "not-object": b"[1, 2, 3]", "not-matrix": b'{"A": "not a matrix"}'}
+
+
+def _garbage_artifact(content):
+    def build(folder):
+        artifact = folder / "design.json"
+        artifact.write_bytes(content)
+        path = _scenario(folder, 'gains = "paper"', f'artifact = "{artifact}"')
+        return Command(("run", path, "--out", folder / "run"), path, ("controller.artifact", str(artifact)))
+    return build
+
+
+for _name, _content in GARBAGE_ARTIFACTS.items():
+    refusal(f"garbage design artifact: {_name}")(_garbage_artifact(_content))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -160,83 +203,116 @@ ABSURD = [
 ]
 
 
-@pytest.mark.parametrize("old,new,key,reason", ABSURD, ids=[f"{c[2]}={c[1].split('=')[-1].strip()}" for c in ABSURD])
-def test_absurd_value_is_refused_naming_file_and_key(tmp_path, old, new, key, reason):
-    path = _scenario(tmp_path, old, new)
-    _refused(_cli("run", path, watch=tmp_path), path, key, reason)     # no --out: the default run folder is not touched
+def _absurd(old, new, key, reason):
+    def build(folder):
+        path = _scenario(folder, old, new)
+        return Command(("run", path), path, (key, reason))      # no --out: the default run folder is not touched
+    return build
 
 
-def test_run_too_large_for_memory_is_refused(tmp_path):
+for _old, _new, _key, _reason in ABSURD:
+    refusal(f"absurd value {_key}={_new.split('=')[-1].strip()}")(_absurd(_old, _new, _key, _reason))
+
+
+@refusal("run too large for memory")
+def _(folder):
     """15 h at 1200 Hz is inside the duration and rate bounds; its memory estimate (~160 GiB) is not."""
-    path = _scenario(tmp_path, "duration_s = 60.0", "duration_s = 54000.0")
+    path = _scenario(folder, "duration_s = 60.0", "duration_s = 54000.0")
     path.write_text(path.read_text().replace("plant_rate_hz = 120 ", "plant_rate_hz = 1200 ")
                     .replace("controller_rate_hz = 120", "controller_rate_hz = 1200"))
-    _refused(_cli("run", path, watch=tmp_path), path, "scenario.duration_s", "GiB", "memory")
+    return Command(("run", path), path, ("scenario.duration_s", "GiB", "memory"))
 
 
-def test_untrimmable_initial_condition_names_file_and_keys(tmp_path):
+@refusal("untrimmable initial condition names file and keys")
+def _(folder):
     """55 m/s is inside the bounds but below the 263 t airframe's stall speed: the trim fails."""
-    path = _scenario(tmp_path, "[timing]", "[initial]\nvtas_mps = 55.0\n\n[timing]")
-    line = _refused(_cli("run", path, "--out", tmp_path / "run", watch=tmp_path), path, "TrimError", ": initial: ",
-                    "cannot trim at", "vtas_mps = 55")
-    assert "did not converge" in line
+    path = _scenario(folder, "[timing]", "[initial]\nvtas_mps = 55.0\n\n[timing]")
+    return Command(("run", path, "--out", folder / "run"), path,
+                   ("TrimError", ": initial: ", "cannot trim at", "vtas_mps = 55", "did not converge"))
 
 
 # ---------------------------------------------------------------------------------------------
-# Campaigns
+# Campaigns (a campaign run that cannot trim is recorded, not refused: tests/test_campaign_flight.py,
+# test_runs_that_cannot_trim_are_recorded_and_not_repeated, checks that its row names the base file
+# and the initial keys)
 
-def _campaign(tmp_path, body):
-    path = tmp_path / "c.toml"
+def _campaign(folder, body):
+    path = folder / "c.toml"
     path.write_text(f'scenario = "{SCENARIO}"\n' + body, encoding="utf-8")
     return path
 
 
-def test_binary_campaign_file(tmp_path):
-    path = tmp_path / "c.toml"
+@refusal("binary campaign file")
+def _(folder):
+    path = folder / "c.toml"
     path.write_bytes(b"\x00\xff" * 300)
-    _refused(_cli("campaign", path, "--out", tmp_path / "out", watch=tmp_path), path, "not a UTF-8 text file")
+    return Command(("campaign", path, "--out", folder / "out"), path, ("not a UTF-8 text file",))
 
 
-def test_directory_given_as_campaign(tmp_path):
-    _refused(_cli("campaign", tmp_path, "--out", tmp_path / "out", watch=tmp_path), tmp_path, "is a directory")
+@refusal("directory given as campaign")
+def _(folder):
+    return Command(("campaign", folder, "--out", folder / "out"), folder, ("is a directory",))
 
 
-def test_binary_base_scenario_of_a_campaign(tmp_path):
-    base = tmp_path / "base.toml"
+@refusal("binary base scenario of a campaign")
+def _(folder):
+    base = folder / "base.toml"
     base.write_bytes(b"\xfe\xed" * 50)
-    path = tmp_path / "c.toml"
+    path = folder / "c.toml"
     path.write_text(f'scenario = "{base}"\n[parameters]\n"faults[0].rate_deg_s" = [1.0, 2.0]\n')
-    _refused(_cli("campaign", path, "--out", tmp_path / "out", watch=tmp_path), path, "scenario", str(base), "UTF-8")
+    return Command(("campaign", path, "--out", folder / "out"), path, ("scenario", str(base), "UTF-8"))
 
 
-def test_campaign_override_out_of_bounds(tmp_path):
-    path = _campaign(tmp_path, '[overrides]\n"scenario.duration_s" = 1e9\n'
-                               '[parameters]\n"faults[0].rate_deg_s" = [1.0, 2.0]\n')
-    _refused(_cli("campaign", path, "--out", tmp_path / "out", watch=tmp_path), path, 'overrides."scenario.duration_s"',
-             "endurance")
+@refusal("campaign override out of bounds")
+def _(folder):
+    path = _campaign(folder, '[overrides]\n"scenario.duration_s" = 1e9\n'
+                             '[parameters]\n"faults[0].rate_deg_s" = [1.0, 2.0]\n')
+    return Command(("campaign", path, "--out", folder / "out"), path, ('overrides."scenario.duration_s"', "endurance"))
 
 
-def test_campaign_point_inside_the_corners_is_validated(tmp_path):
+@refusal("campaign point inside the corners is validated")
+def _(folder):
     """50 Hz lies between the valid 30 and 60 Hz corners and does not divide the 120 Hz plant rate:
     only a check of every point, not of the corners, finds it before anything flies."""
-    path = _campaign(tmp_path, '[parameters]\n"timing.controller_rate_hz" = [30, 50, 60]\n')
-    _refused(_cli("campaign", path, "--out", tmp_path / "out", watch=tmp_path), path,
-             'parameters."timing.controller_rate_hz"', "value 50", "must divide")
+    path = _campaign(folder, '[parameters]\n"timing.controller_rate_hz" = [30, 50, 60]\n')
+    return Command(("campaign", path, "--out", folder / "out"), path,
+                   ('parameters."timing.controller_rate_hz"', "value 50", "must divide"))
 
 
-def test_campaign_sampled_value_out_of_bounds(tmp_path):
-    path = _campaign(tmp_path, '[sampler]\nkind = "random"\nn = 4\nseed = 1\n'
-                               '[parameters]\n"initial.mass_kg" = { min = 1.0, max = 300000.0 }\n')
-    _refused(_cli("campaign", path, "--out", tmp_path / "out", watch=tmp_path), path, 'parameters."initial.mass_kg"',
-             "operating empty mass")
+@refusal("campaign sampled value out of bounds")
+def _(folder):
+    path = _campaign(folder, '[sampler]\nkind = "random"\nn = 4\nseed = 1\n'
+                             '[parameters]\n"initial.mass_kg" = { min = 1.0, max = 300000.0 }\n')
+    return Command(("campaign", path, "--out", folder / "out"), path,
+                   ('parameters."initial.mass_kg"', "operating empty mass"))
 
 
-def test_campaign_run_that_cannot_trim_names_the_initial_keys(tmp_path):
-    """Per run, the trim failure is recorded with the base scenario file and its initial keys."""
-    import pandas as pd
+# ---------------------------------------------------------------------------------------------
 
-    path = _campaign(tmp_path, '[parameters]\n"initial.vtas_mps" = [55.0]\n')
-    proc = _cli("campaign", path, "--out", tmp_path / "out", "--workers", "1", "--no-progress", "--no-report")
-    assert proc.returncode == 1, proc.stderr
-    reason = pd.read_parquet(tmp_path / "out" / "results.parquet")["reason"].iloc[0]
-    assert reason.startswith("TrimError: ") and f"{SCENARIO}: initial: cannot trim at" in reason, reason
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory):
+    """Every case of :data:`REFUSALS` staged in its own folder and run, the subprocesses side by side:
+    ``{case: (Command, CompletedProcess)}`` (``(None, None)`` for a case this machine cannot stage)."""
+    staged = {}
+    for i, (name, build) in enumerate(REFUSALS.items()):
+        folder = tmp_path_factory.mktemp(f"case{i}")
+        staged[name] = (folder, build(folder))
+    try:
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            running = {name: pool.submit(_cli, *command.args, prefix=command.prefix, watch=folder)
+                       for name, (folder, command) in staged.items() if command is not None}
+            return {name: (command, running[name].result() if command is not None else None)
+                    for name, (_, command) in staged.items()}
+    finally:
+        for folder, _ in staged.values():
+            for path in folder.rglob("*"):
+                if not path.is_symlink() and path.stat().st_mode & 0o777 == 0:
+                    path.chmod(0o644)
+
+
+@pytest.mark.parametrize("case", list(REFUSALS))
+def test_bad_input_is_refused_in_one_line_and_nothing_is_written(refusals, case):
+    command, proc = refusals[case]
+    if command is None:
+        pytest.skip("setpriv (util-linux) is needed to drop CAP_DAC_OVERRIDE")
+    _refused(proc, command.source, *command.parts)

@@ -181,7 +181,9 @@ def test_runs_that_cannot_trim_are_recorded_and_not_repeated(tmp_path):
     assert "2 run now, 2 failed" in first.stdout
     table = pd.read_parquet(out / "results.parquet")
     assert list(table["status"]) == ["failed", "failed"] and not table["worker_lost"].any()
-    assert table["reason"].str.startswith("TrimError").all()
+    # Per run, the trim failure names the base scenario file and its initial keys.
+    named = table["reason"].str.contains(f"{BASE}: initial: cannot trim at", regex=False)
+    assert table["reason"].str.startswith("TrimError: ").all() and named.all(), list(table["reason"])
     report = (out / "report.html").read_text()
     assert "<h2>Failed runs</h2>" in report and "TrimError" in report
     again = subprocess.run(command, cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=180)
