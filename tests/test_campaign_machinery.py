@@ -1,15 +1,14 @@
 """Campaign machinery on the local pool and a real Dask cluster, with a light run function.
 
 These tests exercise what the campaign does around a run (task shipping, result rows, the store,
-resume, worker loss, interrupt) with a cheap deterministic function in place of the flight, so that
-each path is cheap to cover; tests/test_campaign_flight.py does the same with the JSBSim airframe.
+resume, worker loss, interrupt) with a cheap deterministic function in place of the flight
+(tests/light_runs.py), so that each path is cheap to cover; tests/test_campaign_flight.py does the
+same with the JSBSim airframe.
 
 Budget: ~20 s (two spawned local workers per campaign; one Dask LocalCluster on loopback).
 """
 
 import json
-import os
-import signal
 
 import pandas as pd
 import pytest
@@ -17,29 +16,10 @@ import pytest
 from cosim import PROJECT_ROOT
 from cosim.campaign.run import run_campaign
 from cosim.config.campaign import load_campaign
-from cosim.campaign.worker import without_execution_columns, base_row
-from cosim.infra.parallel import worker_id
-from cosim.config.scenario import load_scenario
+from cosim.campaign.worker import without_execution_columns
+from light_runs import CRASH_AT, light_run, light_run_crashing
 
 CAMPAIGN = PROJECT_ROOT / "campaigns" / "runaway_envelope.toml"
-CRASH_AT = {"faults[0].rate_deg_s": 0.5, "faults[0].start_s": 5.0}
-
-
-def light_run(task):
-    """A deterministic row from the varied values (a stand-in for the flight, for these tests only)."""
-    v = task["values"]
-    dev = v["faults[0].rate_deg_s"] * v["faults[0].start_s"] / 10.0
-    scenario = load_scenario(task["scenario"], {**task["overrides"], **v})
-    return {**base_row(task), "status": "ok", "scenario_hash": scenario.hash, "fpa_max_dev_from_nominal_deg": dev,
-            "threshold.fpa_max_dev_from_nominal_deg.pass": dev <= 1.0, "wall_s": 0.0, "cpu_s": 0.0,
-            "worker": worker_id()}
-
-
-def light_run_crashing(task):
-    """As light_run, but the worker process is SIGKILLed at one point of the grid."""
-    if task["values"] == CRASH_AT:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return light_run(task)
 
 
 @pytest.fixture(scope="module")
