@@ -9,6 +9,7 @@ Budget: ~20 s (two spawned local workers per campaign; one Dask LocalCluster on 
 """
 
 import json
+import shutil
 
 import pandas as pd
 import pytest
@@ -27,9 +28,16 @@ def campaign():
     return load_campaign(CAMPAIGN)
 
 
-def test_local_and_dask_give_identical_rows(campaign, dask_cluster, tmp_path):
-    local = run_campaign(campaign, tmp_path / "local", workers=2, progress=False, write_report=False,
-                         run_fn=light_run)
+@pytest.fixture(scope="module")
+def local_light(campaign, tmp_path_factory):
+    """The shipped campaign run once on the local pool (two workers, light runs, with its report), for
+    the tests that only read it or copy its folder."""
+    return run_campaign(campaign, tmp_path_factory.mktemp("local_light") / "c", workers=2, progress=False,
+                        run_fn=light_run)
+
+
+def test_local_and_dask_give_identical_rows(campaign, local_light, dask_cluster, tmp_path):
+    local = local_light
     remote = run_campaign(campaign, tmp_path / "dask", scheduler=dask_cluster.scheduler_address,
                           progress=False, write_report=False, run_fn=light_run)
     assert local.executed == remote.executed == len(campaign.runs) == 16
@@ -91,9 +99,9 @@ def test_interrupt_leaves_finished_results_readable(campaign, dask_cluster, tmp_
     assert json.loads((out / "campaign.json").read_text())["state"] == "complete"
 
 
-def test_report_is_self_contained(campaign, tmp_path):
-    result = run_campaign(campaign, tmp_path / "r", workers=1, progress=False, run_fn=light_run)
-    text = (tmp_path / "r" / "report.html").read_text()
+def test_report_is_self_contained(local_light):
+    result = local_light
+    text = (result.out_dir / "report.html").read_text()
     assert text.count("data:image/png;base64,") == 2     # metric map and verdict map
     assert "src='http" not in text and 'src="http' not in text
     assert len(result.table) == 16
@@ -109,12 +117,12 @@ def test_unreachable_scheduler_is_bad_input():
     assert info.value.source == "--scheduler" and "cannot connect" in info.value.reason
 
 
-def test_a_run_whose_scenario_parses_differently_now_is_recomputed(campaign, tmp_path):
+def test_a_run_whose_scenario_parses_differently_now_is_recomputed(campaign, local_light, tmp_path):
     # The campaign hash follows the base file's text; a changed scenario default (code, not text)
     # shows only in the per-run scenario hash. Make one recorded hash stale, as such a change would.
     out = tmp_path / "c"
-    first = run_campaign(campaign, out, workers=2, progress=False, write_report=False, run_fn=light_run)
-    victim = first.table["run_id"].iloc[5]
+    shutil.copytree(local_light.out_dir, out)       # a finished campaign folder, as the harness wrote it
+    victim = local_light.table["run_id"].iloc[5]
     path = out / "results" / f"{victim}.json"
     row = json.loads(path.read_text())
     row["scenario_hash"] = "0" * 64
