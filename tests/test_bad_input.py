@@ -88,55 +88,55 @@ class Command(NamedTuple):
 REFUSALS = {}
 
 
-def refusal(name):
-    def register(build):
-        assert name not in REFUSALS, name
-        REFUSALS[name] = build
-        return build
-    return register
+def refusal(build, name=None):
+    """Register ``build`` as a case, under ``name`` or its own name."""
+    name = name or build.__name__
+    assert name not in REFUSALS, name
+    REFUSALS[name] = build
+    return build
 
 
 # ---------------------------------------------------------------------------------------------
 # Files that cannot be read as TOML
 
-@refusal("binary scenario file")
-def _(folder):
+@refusal
+def binary_scenario_file(folder):
     path = folder / "x.toml"
     path.write_bytes(bytes(range(256)) * 4)
     return Command(("run", path, "--out", folder / "run"), path, ("not a UTF-8 text file",))
 
 
-@refusal("non-UTF-8 scenario file")
-def _(folder):
+@refusal
+def non_utf8_scenario_file(folder):
     path = folder / "x.toml"
     path.write_bytes(BASE.replace('name = "stab_runaway"', 'name = "caf\xe9"').encode("latin-1"))
     return Command(("run", path, "--out", folder / "run"), path, ("not a UTF-8 text file",))
 
 
-@refusal("NUL bytes in a UTF-8 file")
-def _(folder):
+@refusal
+def nul_bytes_in_a_utf8_file(folder):
     path = folder / "x.toml"
     path.write_bytes(b"\x00" * 64 + BASE.encode())
     return Command(("run", path, "--out", folder / "run"), path, ("NUL bytes",))
 
 
-@refusal("directory given as scenario")
-def _(folder):
+@refusal
+def directory_given_as_scenario(folder):
     directory = folder / "folder.toml"
     directory.mkdir()
     return Command(("run", directory, "--out", folder / "run"), directory, ("is a directory",))
 
 
-@refusal("FIFO given as scenario")
-def _(folder):
+@refusal
+def fifo_given_as_scenario(folder):
     fifo = folder / "pipe.toml"
     os.mkfifo(fifo)
     # Opened without blocking and refused: a FIFO with no writer must not hang the loader.
     return Command(("run", fifo, "--out", folder / "run"), fifo, ("not a regular file",))
 
 
-@refusal("unreadable scenario file")
-def _(folder):
+@refusal
+def unreadable_scenario_file(folder):
     if shutil.which("setpriv") is None:
         return None
     path = _scenario(folder)
@@ -146,14 +146,14 @@ def _(folder):
                    prefix=("setpriv", f"--bounding-set={drop}", f"--inh-caps={drop}"))
 
 
-@refusal("read that fails with an I/O error")
-def _(folder):
+@refusal
+def read_that_fails_with_an_io_error(folder):
     return Command(("run", "/proc/self/mem", "--out", folder / "run"), "/proc/self/mem",
                    ("cannot be read", "Input/output error"))
 
 
-@refusal("binary design model")
-def _(folder):
+@refusal
+def binary_design_model(folder):
     path = folder / "model.toml"
     path.write_bytes(b"\xff\xfe\x00\x01" * 100)
     return Command(("design", "--model", path, "--out", folder / "design.json"), path, ("not a UTF-8 text file",))
@@ -173,7 +173,7 @@ def _garbage_artifact(content):
 
 
 for _name, _content in GARBAGE_ARTIFACTS.items():
-    refusal(f"garbage design artifact: {_name}")(_garbage_artifact(_content))
+    refusal(_garbage_artifact(_content), f"garbage_design_artifact[{_name}]")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -211,11 +211,11 @@ def _absurd(old, new, key, reason):
 
 
 for _old, _new, _key, _reason in ABSURD:
-    refusal(f"absurd value {_key}={_new.split('=')[-1].strip()}")(_absurd(_old, _new, _key, _reason))
+    refusal(_absurd(_old, _new, _key, _reason), f"absurd_value[{_key}={_new.split('=')[-1].strip()}]")
 
 
-@refusal("run too large for memory")
-def _(folder):
+@refusal
+def run_too_large_for_memory(folder):
     """15 h at 1200 Hz is inside the duration and rate bounds; its memory estimate (~160 GiB) is not."""
     path = _scenario(folder, "duration_s = 60.0", "duration_s = 54000.0")
     path.write_text(path.read_text().replace("plant_rate_hz = 120 ", "plant_rate_hz = 1200 ")
@@ -223,8 +223,8 @@ def _(folder):
     return Command(("run", path), path, ("scenario.duration_s", "GiB", "memory"))
 
 
-@refusal("untrimmable initial condition names file and keys")
-def _(folder):
+@refusal
+def untrimmable_initial_condition_names_file_and_keys(folder):
     """55 m/s is inside the bounds but below the 263 t airframe's stall speed: the trim fails."""
     path = _scenario(folder, "[timing]", "[initial]\nvtas_mps = 55.0\n\n[timing]")
     return Command(("run", path, "--out", folder / "run"), path,
@@ -242,20 +242,20 @@ def _campaign(folder, body):
     return path
 
 
-@refusal("binary campaign file")
-def _(folder):
+@refusal
+def binary_campaign_file(folder):
     path = folder / "c.toml"
     path.write_bytes(b"\x00\xff" * 300)
     return Command(("campaign", path, "--out", folder / "out"), path, ("not a UTF-8 text file",))
 
 
-@refusal("directory given as campaign")
-def _(folder):
+@refusal
+def directory_given_as_campaign(folder):
     return Command(("campaign", folder, "--out", folder / "out"), folder, ("is a directory",))
 
 
-@refusal("binary base scenario of a campaign")
-def _(folder):
+@refusal
+def binary_base_scenario_of_a_campaign(folder):
     base = folder / "base.toml"
     base.write_bytes(b"\xfe\xed" * 50)
     path = folder / "c.toml"
@@ -263,15 +263,16 @@ def _(folder):
     return Command(("campaign", path, "--out", folder / "out"), path, ("scenario", str(base), "UTF-8"))
 
 
-@refusal("campaign override out of bounds")
-def _(folder):
+@refusal
+def campaign_override_out_of_bounds(folder):
     path = _campaign(folder, '[overrides]\n"scenario.duration_s" = 1e9\n'
                              '[parameters]\n"faults[0].rate_deg_s" = [1.0, 2.0]\n')
-    return Command(("campaign", path, "--out", folder / "out"), path, ('overrides."scenario.duration_s"', "endurance"))
+    return Command(("campaign", path, "--out", folder / "out"), path,
+                   ('overrides."scenario.duration_s"', "endurance"))
 
 
-@refusal("campaign point inside the corners is validated")
-def _(folder):
+@refusal
+def campaign_point_inside_the_corners_is_validated(folder):
     """50 Hz lies between the valid 30 and 60 Hz corners and does not divide the 120 Hz plant rate:
     only a check of every point, not of the corners, finds it before anything flies."""
     path = _campaign(folder, '[parameters]\n"timing.controller_rate_hz" = [30, 50, 60]\n')
@@ -279,8 +280,8 @@ def _(folder):
                    ('parameters."timing.controller_rate_hz"', "value 50", "must divide"))
 
 
-@refusal("campaign sampled value out of bounds")
-def _(folder):
+@refusal
+def campaign_sampled_value_out_of_bounds(folder):
     path = _campaign(folder, '[sampler]\nkind = "random"\nn = 4\nseed = 1\n'
                              '[parameters]\n"initial.mass_kg" = { min = 1.0, max = 300000.0 }\n')
     return Command(("campaign", path, "--out", folder / "out"), path,
