@@ -1,15 +1,15 @@
 """Campaign machinery on the local pool and a real Dask cluster, with a light run function.
 
 These tests exercise what the campaign does around a run (task shipping, result rows, the store,
-resume, worker loss, interrupt) with a cheap deterministic function in place of the flight, so that
-each path is cheap to cover; tests/test_campaign_flight.py does the same with the JSBSim airframe.
+resume, worker loss, interrupt) with a cheap deterministic function in place of the flight
+(tests/light_runs.py), so that each path is cheap to cover; tests/test_campaign_flight.py does the
+same with the JSBSim airframe.
 
 Budget: ~20 s (two spawned local workers per campaign; one Dask LocalCluster on loopback).
 """
 
 import json
-import os
-import signal
+import shutil
 
 import pandas as pd
 import pytest
@@ -17,29 +17,10 @@ import pytest
 from cosim import PROJECT_ROOT
 from cosim.campaign.run import run_campaign
 from cosim.config.campaign import load_campaign
-from cosim.campaign.worker import without_execution_columns, base_row
-from cosim.infra.parallel import worker_id
-from cosim.config.scenario import load_scenario
+from cosim.campaign.worker import without_execution_columns
+from light_runs import CRASH_AT, light_run, light_run_crashing
 
 CAMPAIGN = PROJECT_ROOT / "campaigns" / "runaway_envelope.toml"
-CRASH_AT = {"faults[0].rate_deg_s": 0.5, "faults[0].start_s": 5.0}
-
-
-def light_run(task):
-    """A deterministic row from the varied values (a stand-in for the flight, for these tests only)."""
-    v = task["values"]
-    dev = v["faults[0].rate_deg_s"] * v["faults[0].start_s"] / 10.0
-    scenario = load_scenario(task["scenario"], {**task["overrides"], **v})
-    return {**base_row(task), "status": "ok", "scenario_hash": scenario.hash, "fpa_max_dev_from_nominal_deg": dev,
-            "threshold.fpa_max_dev_from_nominal_deg.pass": dev <= 1.0, "wall_s": 0.0, "cpu_s": 0.0,
-            "worker": worker_id()}
-
-
-def light_run_crashing(task):
-    """As light_run, but the worker process is SIGKILLed at one point of the grid."""
-    if task["values"] == CRASH_AT:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return light_run(task)
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +28,16 @@ def campaign():
     return load_campaign(CAMPAIGN)
 
 
-def test_local_and_dask_give_identical_rows(campaign, dask_cluster, tmp_path):
-    local = run_campaign(campaign, tmp_path / "local", workers=2, progress=False, write_report=False,
-                         run_fn=light_run)
+@pytest.fixture(scope="module")
+def local_light(campaign, tmp_path_factory):
+    """The shipped campaign run once on the local pool (two workers, light runs, with its report), for
+    the tests that only read it or copy its folder."""
+    return run_campaign(campaign, tmp_path_factory.mktemp("local_light") / "c", workers=2, progress=False,
+                        run_fn=light_run)
+
+
+def test_local_and_dask_give_identical_rows(campaign, local_light, dask_cluster, tmp_path):
+    local = local_light
     remote = run_campaign(campaign, tmp_path / "dask", scheduler=dask_cluster.scheduler_address,
                           progress=False, write_report=False, run_fn=light_run)
     assert local.executed == remote.executed == len(campaign.runs) == 16
@@ -111,9 +99,9 @@ def test_interrupt_leaves_finished_results_readable(campaign, dask_cluster, tmp_
     assert json.loads((out / "campaign.json").read_text())["state"] == "complete"
 
 
-def test_report_is_self_contained(campaign, tmp_path):
-    result = run_campaign(campaign, tmp_path / "r", workers=1, progress=False, run_fn=light_run)
-    text = (tmp_path / "r" / "report.html").read_text()
+def test_report_is_self_contained(local_light):
+    result = local_light
+    text = (result.out_dir / "report.html").read_text()
     assert text.count("data:image/png;base64,") == 2     # metric map and verdict map
     assert "src='http" not in text and 'src="http' not in text
     assert len(result.table) == 16
@@ -129,12 +117,12 @@ def test_unreachable_scheduler_is_bad_input():
     assert info.value.source == "--scheduler" and "cannot connect" in info.value.reason
 
 
-def test_a_run_whose_scenario_parses_differently_now_is_recomputed(campaign, tmp_path):
+def test_a_run_whose_scenario_parses_differently_now_is_recomputed(campaign, local_light, tmp_path):
     # The campaign hash follows the base file's text; a changed scenario default (code, not text)
     # shows only in the per-run scenario hash. Make one recorded hash stale, as such a change would.
     out = tmp_path / "c"
-    first = run_campaign(campaign, out, workers=2, progress=False, write_report=False, run_fn=light_run)
-    victim = first.table["run_id"].iloc[5]
+    shutil.copytree(local_light.out_dir, out)       # a finished campaign folder, as the harness wrote it
+    victim = local_light.table["run_id"].iloc[5]
     path = out / "results" / f"{victim}.json"
     row = json.loads(path.read_text())
     row["scenario_hash"] = "0" * 64
