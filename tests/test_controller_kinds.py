@@ -106,6 +106,10 @@ def _lqr_like_files(tmp_path):
             # x[k+1] = 0.5 x[k] + u0 ; y = [x, 0, u1**2]
             return control.nlsys(lambda t, x, u, p: 0.5 * x + u[0], lambda t, x, u, p: [x[0], 0.0, u[1] ** 2],
                                  states=1, inputs=2, outputs=3, dt={dt!r})
+        def nonlinear_continuous():
+            # x' = -x + u0 ; y = [x, 0, 0]: held u0 gives x(t + dt) = e^-dt x + (1 - e^-dt) u0
+            return control.nlsys(lambda t, x, u, p: -x + u[0], lambda t, x, u, p: [x[0], 0.0, 0.0],
+                                 states=1, inputs=2, outputs=3)
     """))
     return A, B, C, D, dt
 
@@ -139,6 +143,20 @@ def test_a_nonlinear_iosystem_steps_its_own_update_and_output(tmp_path):
         outs.append(ctx.step(k / 60, list(u)))
         assert outs[-1] == [x, 0.0, u[1] ** 2]
         x = 0.5 * x + u[0]
+
+
+def test_a_continuous_nonlinear_iosystem_is_integrated_over_each_period_with_its_inputs_held(tmp_path):
+    _lqr_like_files(tmp_path)
+    io = 'inputs = ["fpa_error_rad", "vtas_error_mps"]\noutputs = ["elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd"]\n'
+    text = f'[controller]\nkind = "statespace"\nsignals = "absolute"\nsystem = "my_systems:nonlinear_continuous"\n{io}'
+    spec = load_scenario(scenario_file(tmp_path, text, extra="\n[timing]\ncontroller_rate_hz = 60\n")).controller
+    assert spec.dt_s is None
+    ctx = build_controller(spec, None, TRIM, 60).new_context([0.0, 0.0])
+    decay, x = math.exp(-1.0 / 60), 0.0
+    for k, u0 in enumerate([1.0, 1.0, -2.0, 0.5]):
+        out = ctx.step(k / 60, [u0, 0.0])
+        assert out[0] == pytest.approx(x, abs=1e-8)
+        x = decay * x + (1.0 - decay) * u0
 
 
 @pytest.mark.parametrize("text, key, reason", [
