@@ -115,7 +115,10 @@ def test_nightly_workers_die_with_a_killed_night(scenarios, tmp_path):
     started, survivors = _kill_parent_and_watch(cmd)
     assert len(started) >= 2
     assert survivors == [], f"still running {GONE_WITHIN_S} s after the night was killed: {survivors}"
-    assert not list((tmp_path / "night" / "runs").glob("*/metrics.json"))   # no flight finished after
+    # No run folder completed after the kill. A worker killed while it wrote may leave its writer-marked
+    # temporary (.<name>.cosim-<host>-<pid>.<rand>.partial, cleaned by the next run): not a finished run.
+    finished = [p for p in (tmp_path / "night" / "runs").glob("*/metrics.json") if not p.parent.name.startswith(".")]
+    assert not finished
 
 
 def test_campaign_workers_die_with_a_killed_campaign(scenarios, tmp_path):
