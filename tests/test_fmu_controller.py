@@ -11,7 +11,6 @@ import math
 import os
 import sys
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -527,10 +526,8 @@ fail_at = 1.0
     assert math.isclose(table["time_s"].iloc[-1], 1.0 - 1.0 / 120)
     np.testing.assert_array_equal(table["ctrl.elevator_rad"], flown.trim.elevator_rad)
     # The airframe's flight and its two twins each had their own instance, and none outlives the
-    # run. (The failing one returned fmi2Fatal, pythonfmu's status for an exception in a step,
-    # after which FMI 2.0, section 2.1.3, allows no further call: its slave goes with the process's
-    # garbage, not with fmi2FreeInstance.)
+    # run (the failing one refused its step with fmi2Discard: it is terminated and freed too).
     gc.collect()
-    assert "Fatal" in flown.outcome.reason
+    assert "Discard" in flown.outcome.reason
     assert events("cosim_gain2").count("instantiate") - instantiated == 3
     assert events("cosim_gain2").count("freed") - before == 3

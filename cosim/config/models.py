@@ -18,16 +18,13 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, WrapValidator, field_validator, model_validator
-from pydantic_core import PydanticCustomError
+from pydantic import Field, field_validator, model_validator
 
 from cosim import PROJECT_ROOT
 from cosim.config.names import METRIC_NAMES, SURFACES
-from cosim.config.reference import DEFAULT_PREFILTER_TAU_S, PREFILTERS
+from cosim.config.reference import DEFAULT_PREFILTER_TAU_S, PREFILTERS  # noqa: F401  (PREFILTERS re-exported)
 from cosim.infra.units import TIME_EPS_S as _TIME_EPS_S
 
 FAULT_KINDS = ("jam", "runaway", "hardover", "loss_of_effectiveness", "airframe_damage")

@@ -31,7 +31,7 @@ import numpy as np
 from cosim.infra.discretize import zoh
 
 from cosim.config.names import CMD_NAMES, OBS_NAMES
-from cosim.controllers.protocol import COMMAND_NAMES
+from cosim.controllers.protocol import COMMAND_NAMES  # noqa: F401  (re-exported: the commands, in order)
 
 #: The signals the law reads (the paper's y = [q, V, theta] and the FPA reference), in step order.
 INPUT_NAMES = ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")
