@@ -1,5 +1,8 @@
 """Fixtures shared by several test modules."""
 
+import os
+import sys
+
 import dask
 import pytest
 from distributed import LocalCluster
@@ -32,3 +35,29 @@ def short_night(tmp_path_factory):
     copied with ``shutil.copy``, the night folder is only read).
     """
     return fly_short_night(tmp_path_factory.mktemp("short_night"))
+
+
+# ----------------------------------------------------------------------------------------------
+# Interpreter exit after FMUs were loaded
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config.cosim_exit_status = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End the test process without the interpreter's teardown once FMUs were loaded into it.
+
+    The FMU tests load a dozen different pythonfmu and pythonfmu3 FMUs (each a native library that
+    embeds calls back into this interpreter) into one process. Measured on 17 Dec 2026: the tests
+    all pass, but the process then aborts in the interpreter's teardown ("corrupted double-linked
+    list", exit 134) in 3 of 12 runs of tests/test_fmu_controller.py with tests/test_fmu_export.py,
+    and in 0 of 8 runs without the tests that load several FMUs; `cosim run` flying an exported FMU
+    exited 0 in 5 of 5. So after the results are reported, the process exits with pytest's own
+    status and skips the teardown in which those libraries corrupt the heap. Every result and the
+    exit status are pytest's; only the teardown is skipped.
+    """
+    if "fmpy" in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(getattr(config, "cosim_exit_status", 0))

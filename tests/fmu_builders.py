@@ -28,13 +28,15 @@ GAIN_K = 2.5
 _GAIN2 = '''
 import math
 from pythonfmu import Fmi2Causality, Fmi2Variability, Fmi2Slave, Real, Integer, Boolean, DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
 EVENTS = []
 
 
 class {cls}(Fmi2Slave):
     """y_gain = k * u_a + offset; y_sum = Euler integral of u_b (x += u_b * dt in the step);
-    y_time = the communication point the step started from. Fails (raises) from t >= fail_at, in
+    y_time = the communication point the step started from. Fails (logs an error, refuses the step:
+    fmi2Discard) from t >= fail_at, in
     its initialization when fail_at < 0; gives NaN from t >= nan_at."""
 
     def __init__(self, **kwargs):
@@ -83,7 +85,11 @@ class {cls}(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_at:
-            raise RuntimeError(f"commanded failure at t = {{current_time:g}}")
+            # Logged as an error and refused (pythonfmu returns fmi2Discard): raising would make it
+            # fmi2Fatal, after which no FMI call may free the instance, and pythonfmu's library then
+            # corrupts the heap at interpreter exit now and then (seen: abort in 1 of 8 test runs).
+            self.log(f"commanded failure at t = {{current_time:g}}", Fmi2Status.error)
+            return False
         self.x_state += self.u_b * step_size
         self.y_gain = self.k * self.u_a + self.offset
         self.y_sum = self.x_state
@@ -109,8 +115,8 @@ EVENTS = []
 
 class {cls}(Fmi3Slave):
     """y = K u + w (K is 3 x m, u has m entries, m a structural parameter, start 3); z = sum(u);
-    Y2 = [[y0, y1], [y2, w]] (a 2 x 2 output). From t >= fail_at it raises (pythonfmu3 returns
-    fmi3Fatal), from t >= error_at it logs and returns fmi3Error, from t >= stop_at it asks to end
+    Y2 = [[y0, y1], [y2, w]] (a 2 x 2 output). From t >= fail_at it logs and returns fmi3Error
+    (raising would be fmi3Fatal), from t >= error_at it logs and returns fmi3Error, from t >= stop_at it asks to end
     the simulation (terminateSimulation)."""
 
     def __init__(self, **kwargs):
@@ -163,7 +169,9 @@ class {cls}(Fmi3Slave):
 
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_at:
-            raise RuntimeError(f"commanded failure at t = {{current_time:g}}")
+            # Logged and fmi3Error, not raised: see the FMI 2.0 gain's fail_at (Fatal leaks at exit).
+            self.log(f"commanded failure at t = {{current_time:g}}", Fmi3Status.error)
+            return Fmi3StepResult(status=Fmi3Status.error)
         if current_time >= self.error_at:
             self.log(f"commanded error status at t = {{current_time:g}}", Fmi3Status.error)
             return Fmi3StepResult(status=Fmi3Status.error)
