@@ -387,9 +387,12 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s):
     pending = [y0]                                  # tick 0's measurement, drawn before the flight
 
     def measure(out):
-        if pending:
-            return pending.pop()
-        return sensor(out)
+        """This tick's measurement as a list, recorded as meas.*; None without noise."""
+        if sensor is None:
+            return None
+        y = pending.pop() if pending else sensor(out)
+        meas[:] = y
+        return y.tolist()
 
     read = read.clean if sensor is None else read.noisy
     if zero_copy:
@@ -402,12 +405,7 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s):
                 return u
         else:
             def control(vals, out, j, ref):
-                y = None
-                if sensor is not None:
-                    y = measure(out)
-                    meas[:] = y
-                    y = y.tolist()
-                u = step(*read(vals, y, ref))
+                u = step(*read(vals, measure(out), ref))
                 for name, i in attrs:
                     buf[i] = getattr(context, name)
                 return u
@@ -417,12 +415,7 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s):
     ctx_step = context.step
 
     def control(vals, out, j, ref):
-        y = None
-        if sensor is not None:
-            y = measure(out)
-            meas[:] = y
-            y = y.tolist()
-        res = ctx_step(j * period_s, read(vals, y, ref))
+        res = ctx_step(j * period_s, read(vals, measure(out), ref))
         try:
             result[:] = res
         except (ValueError, TypeError) as exc:
