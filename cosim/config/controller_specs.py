@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.config.controller_models import COMMAND_NAMES, SIGNAL_NAMES
+from cosim.config.controller_models import COMMAND_NAMES, DEFAULT_DELTA, PAPER_RHO, SIGNAL_NAMES
 from cosim.infra.errors import ScenarioError, read_toml
 
 
@@ -25,8 +25,8 @@ class ControllerSpec:
     """The paper's law: which gains and smoothing. ``gains`` is None exactly when a design
     ``artifact`` is given."""
     gains: str | None = "paper"
-    rho: float = 2.0
-    delta: float = 0.25
+    rho: float = PAPER_RHO
+    delta: float = DEFAULT_DELTA
     adaptive_rho: bool = False
     artifact: str | None = None
     allocation_weights: tuple | None = None
