@@ -13,18 +13,63 @@ import scipy.linalg as sla
 from cosim.design import build_design
 from cosim.design.artifact import load_artifact, save_artifact
 from cosim.design.linalg import hinf_norm, rosenbrock
-from cosim.design.lmi import MARGIN, Synthesis, lmi_matrices, lqr_cross_check, solution_from_artifact
-from cosim.design.model import DEFAULT_MODEL_PATH, augment, design_coordinates, load_design_model, to_design
+from cosim.design.lmi import (
+    MARGIN,
+    Synthesis,
+    lmi_matrices,
+    lqr_cross_check,
+    solution_from_artifact,
+)
+from cosim.design.model import (
+    DEFAULT_MODEL_PATH,
+    augment,
+    design_coordinates,
+    load_design_model,
+    to_design,
+)
 from cosim.design.robustness import closed_loop, phi
 from cosim.design.uio import build_observer, canonical_N, gain_G, normalise_E, x1_from_blocks
 
 # Floating-point identities on O(1) matrices of size 5: a few hundred ulps.
 EXACT = 1e-12
 
-CONTRACT_KEYS = ("gains", "A", "B", "C", "B_r", "C_c", "B_v", "B2", "state_names", "output_names", "G", "H", "E",
-                 "L1", "L", "A0", "F", "L_r", "gamma_a", "gamma_2", "small_gain_product", "invariant_zeros",
-                 "observer_zeros", "assumptions", "solver", "coordinates", "autothrottle", "ism", "x0_obs", "adaptive",
-                 "A_p", "B_p", "C_p", "A_delta", "provenance")
+CONTRACT_KEYS = (
+    "gains",
+    "A",
+    "B",
+    "C",
+    "B_r",
+    "C_c",
+    "B_v",
+    "B2",
+    "state_names",
+    "output_names",
+    "G",
+    "H",
+    "E",
+    "L1",
+    "L",
+    "A0",
+    "F",
+    "L_r",
+    "gamma_a",
+    "gamma_2",
+    "small_gain_product",
+    "invariant_zeros",
+    "observer_zeros",
+    "assumptions",
+    "solver",
+    "coordinates",
+    "autothrottle",
+    "ism",
+    "x0_obs",
+    "adaptive",
+    "A_p",
+    "B_p",
+    "C_p",
+    "A_delta",
+    "provenance",
+)
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +144,9 @@ def test_E_C_B_is_identity(paper, synthesized):
     ecb = paper["E"] @ paper["C"] @ paper["B"]
     assert np.allclose(ecb, np.eye(2), atol=1.5e-3)
     # The synthesized set normalises E so that (41) holds exactly.
-    assert np.allclose(synthesized["E"] @ synthesized["C"] @ synthesized["B"], np.eye(2), atol=EXACT)
+    assert np.allclose(
+        synthesized["E"] @ synthesized["C"] @ synthesized["B"], np.eye(2), atol=EXACT
+    )
 
 
 def test_observer_gains_and_A0_hurwitz(design):
@@ -107,9 +154,11 @@ def test_observer_gains_and_A0_hurwitz(design):
     A_h = A - H @ C @ A
     # the same formulas as the pipeline on the same inputs; entries up to ~6e2, so relative 1e-12
     big = 1e-12 * max(1.0, np.abs(design["L1"]).max())
-    assert np.allclose(design["L1"], design["beta"] * design["B"] @ design["E"], atol=big)        # (40)
-    assert np.allclose(design["A0"], A_h - design["L1"] @ C, atol=big)                            # (13)
-    assert np.allclose(design["L"], design["L1"] + design["A0"] @ H, atol=big * 10)               # (14), one more product
+    assert np.allclose(design["L1"], design["beta"] * design["B"] @ design["E"], atol=big)  # (40)
+    assert np.allclose(design["A0"], A_h - design["L1"] @ C, atol=big)  # (13)
+    assert np.allclose(
+        design["L"], design["L1"] + design["A0"] @ H, atol=big * 10
+    )  # (14), one more product
     assert np.max(np.linalg.eigvals(design["A0"]).real) < 0
 
 
@@ -120,7 +169,9 @@ def test_error_dynamics_are_decoupled_from_the_input(design):
     A, B, C, A0, L, H = (design[k] for k in ("A", "B", "C", "A0", "L", "H"))
     n = A.shape[0]
     coeff_x = A0 @ (np.eye(n) - H @ C) + L @ C + H @ C @ A
-    assert np.allclose(coeff_x, A, atol=1e-10)     # terms of size |L| ~ 6e2 cancel; rounding ~1e-13 x 6e2
+    assert np.allclose(
+        coeff_x, A, atol=1e-10
+    )  # terms of size |L| ~ 6e2 cancel; rounding ~1e-13 x 6e2
     assert np.allclose(H @ C @ B, B, atol=EXACT)
 
 
@@ -130,7 +181,7 @@ def test_invariant_zeros_drop_the_rank_of_the_system_matrix(design):
     assert zeros and all(z.real < 0 for z in zeros)
     for z in zeros:
         s = np.linalg.svd(rosenbrock(A, B, C, z), compute_uv=False)
-        assert s[-1] < 1e-8 * s[0]      # rank deficient to rounding
+        assert s[-1] < 1e-8 * s[0]  # rank deficient to rounding
     # a generic point keeps full column rank: its relative sigma_min (~6e-4 here) is orders of
     # magnitude above the zeros' (< 1e-8), so 1e-5 separates the two cases with room either side
     s = np.linalg.svd(rosenbrock(A, B, C, 0.3 + 0.1j), compute_uv=False)
@@ -145,7 +196,8 @@ def test_observer_zeros_are_the_zero_dynamics_of_the_canonical_form(design):
     k = A.shape[0] - B.shape[1]
     A11 = (N @ A_h @ np.linalg.inv(N))[:k, :k]
     zeros = np.array([complex(re, im) for re, im in design["observer_zeros"]])
-    # the double zero at -1 is sensitive (perturbation ~ sqrt(eps) ~ 1e-8); 1e-6 leaves room for that
+    # the double zero at -1 is sensitive (perturbation ~ sqrt(eps) ~ 1e-8); 1e-6 leaves room for
+    # that
     assert np.allclose(np.sort_complex(np.linalg.eigvals(A11)), np.sort_complex(zeros), atol=1e-6)
     assert np.all(zeros.real < 0)
     # the plant's invariant zero is among them (an unobservable mode of (C, A_h))
@@ -163,12 +215,16 @@ def test_canonical_coordinates_give_P_B_equal_EC_transpose(plant):
     P1 = M @ M.T + k * np.eye(k)
     P = N.T @ sla.block_diag(P1, np.eye(dp.B.shape[1])) @ N
     assert np.all(np.linalg.eigvalsh(P) > 0)
-    assert np.allclose(P @ dp.B, (En @ dp.C).T, atol=1e-10)     # entries of P ~1e2: rounding ~1e-13 relative
+    assert np.allclose(
+        P @ dp.B, (En @ dp.C).T, atol=1e-10
+    )  # entries of P ~1e2: rounding ~1e-13 relative
 
 
 def test_lmi_solution_satisfies_the_inequalities(synthesized, plant):
     model, _, coords, dp = plant
-    assert synthesized["solver"]["name"] == "CLARABEL" and synthesized["solver"]["status"] == "optimal"
+    assert (
+        synthesized["solver"]["name"] == "CLARABEL" and synthesized["solver"]["status"] == "optimal"
+    )
     # The returned solution, checked through matrices rebuilt from F and beta (A0 = A_h - beta B E C
     # itself, not the solver's affine substitution of (41)).
     s = solution_from_artifact(synthesized["lmi_solution"], synthesized["F"])
@@ -176,9 +232,13 @@ def test_lmi_solution_satisfies_the_inequalities(synthesized, plant):
     Q = Ti.T @ model.Q @ Ti
     E = synthesized["E"]
     # F = Y X2^-1 recomputed from the stored blocks: X2 is well conditioned, 1e-9 is rounding
-    assert np.isclose(s.beta, synthesized["beta"]) and np.allclose(s.F, s.Y @ np.linalg.inv(s.X2), atol=1e-9)
+    assert np.isclose(s.beta, synthesized["beta"]) and np.allclose(
+        s.F, s.Y @ np.linalg.inv(s.X2), atol=1e-9
+    )
     for name, M in lmi_matrices(dp, synthesized["G"], E, Q, model.R, s).items():
-        assert np.allclose(M, M.T, atol=1e-9)      # built from products of O(10) matrices: rounding only
+        assert np.allclose(
+            M, M.T, atol=1e-9
+        )  # built from products of O(10) matrices: rounding only
         # imposed as M <= -MARGIN I; half the margin leaves room for the solver's ~1e-8 tolerance
         assert np.linalg.eigvalsh(M).max() < -0.5 * MARGIN, name
     for X in (s.X1, s.X2, s.X11):
@@ -192,7 +252,7 @@ def test_lmi_solution_satisfies_the_inequalities(synthesized, plant):
     # (43): Z > X2^-1
     assert np.linalg.eigvalsh(s.Z - np.linalg.inv(s.X2)).min() > 0
     # the Bounded Real Lemma certificate bounds the true H-infinity norm
-    assert synthesized["gamma_2"] <= s.gamma_2 * (1 + 1e-6)      # hinf_norm's bisection stops at 1e-6
+    assert synthesized["gamma_2"] <= s.gamma_2 * (1 + 1e-6)  # hinf_norm's bisection stops at 1e-6
 
 
 def test_lqr_lmi_matches_control_lqr(synthesized, plant):
@@ -211,7 +271,9 @@ def test_closed_loop_sliding_dynamics_are_stable(design):
     eig = np.linalg.eigvals(A - B_v @ F - B_v @ G @ C @ A)
     assert np.max(eig.real) < 0
     # the same eigenvalues computed twice from the same matrices: rounding only
-    assert np.allclose(sorted(eig.real), sorted(np.array(design["closed_loop_eigenvalues"])[:, 0]), atol=1e-9)
+    assert np.allclose(
+        sorted(eig.real), sorted(np.array(design["closed_loop_eigenvalues"])[:, 0]), atol=1e-9
+    )
 
 
 def test_L_r_gives_unit_steady_state_tracking(design):
@@ -229,20 +291,27 @@ def test_gamma_2_is_the_h_infinity_norm(design, plant):
     assert np.max(np.linalg.eigvals(Aa).real) < 0
     # a dense sweep can only find values at or below the norm; the peak is found within 1e-3
     w = np.concatenate([[0.0], np.logspace(-3, 3, 3000)])
-    sweep = max(np.linalg.svd(Ca @ np.linalg.solve(1j * x * np.eye(Aa.shape[0]) - Aa, Ba), compute_uv=False)[0] for x in w)
-    assert sweep <= design["gamma_2"] * (1 + 1e-6)          # 1e-6: hinf_norm's bisection tolerance
+    sweep = max(
+        np.linalg.svd(
+            Ca @ np.linalg.solve(1j * x * np.eye(Aa.shape[0]) - Aa, Ba), compute_uv=False
+        )[0]
+        for x in w
+    )
+    assert sweep <= design["gamma_2"] * (1 + 1e-6)  # 1e-6: hinf_norm's bisection tolerance
     assert design["gamma_2"] <= sweep * (1 + 1e-3)
-    assert np.isclose(design["small_gain_product"], design["gamma_2"] * design["gamma_a"], rtol=EXACT)
+    assert np.isclose(
+        design["small_gain_product"], design["gamma_2"] * design["gamma_a"], rtol=EXACT
+    )
     assert design["proposition_1_holds"] == (design["small_gain_product"] < 1)
 
 
 def test_hinf_norm_on_a_known_system():
     # first-order lag k/(s + a): the norm is k/a at s = 0
     g, w = hinf_norm(np.array([[-2.0]]), np.array([[3.0]]), np.array([[1.0]]))
-    assert abs(g - 1.5) < 1.5e-5       # bisection stops at relative 1e-6; 1e-5 is comfortably above
+    assert abs(g - 1.5) < 1.5e-5  # bisection stops at relative 1e-6; 1e-5 is comfortably above
     # lightly damped mode: peak k/(2 zeta wn^2)... checked against a fine sweep
     wn, zeta = 2.0, 0.05
-    A = np.array([[0.0, 1.0], [-wn**2, -2 * zeta * wn]])
+    A = np.array([[0.0, 1.0], [-(wn**2), -2 * zeta * wn]])
     B, C = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])
     g, w = hinf_norm(A, B, C)
     ws = np.linspace(1.5, 2.5, 200001)
@@ -256,8 +325,10 @@ def test_gamma_a_is_an_upper_bound_over_effectiveness(design, plant):
     GCAd = design["G"] @ dp.C @ dp.A_delta
     for w in rng.uniform(0.0, 1.0, size=(200, 2)):
         P = phi(dp, w)
-        block = max(np.linalg.norm(dp.A_delta, 2), np.linalg.norm(P, 2), np.linalg.norm(P @ GCAd, 2))
-        assert block <= design["gamma_a"] + 1e-12       # same formulas as the search: rounding only
+        block = max(
+            np.linalg.norm(dp.A_delta, 2), np.linalg.norm(P, 2), np.linalg.norm(P @ GCAd, 2)
+        )
+        assert block <= design["gamma_a"] + 1e-12  # same formulas as the search: rounding only
     # the total failure of one surface gives the largest Phi: ||Phi|| there equals the search's max
     search = design["gamma_a_search"]
     at_vertex = max(np.linalg.norm(phi(dp, w), 2) for w in ([1.0, 0.0], [0.0, 1.0]))
@@ -267,7 +338,9 @@ def test_gamma_a_is_an_upper_bound_over_effectiveness(design, plant):
 
 def test_P0_solves_the_lyapunov_equation(design):
     A0, P0 = design["A0"], design["adaptive"]["P0"]
-    assert np.allclose(A0.T @ P0 + P0 @ A0, -np.eye(A0.shape[0]), atol=1e-9)     # |A0| ~ 50, |P0| ~ 1: rounding
+    assert np.allclose(
+        A0.T @ P0 + P0 @ A0, -np.eye(A0.shape[0]), atol=1e-9
+    )  # |A0| ~ 50, |P0| ~ 1: rounding
     assert np.linalg.eigvalsh(P0).min() > 0
     ad = design["adaptive"]
     assert ad["condition_49_holds"] and 0 < ad["mu_0"] < ad["mu_0_max"] < 1
@@ -293,9 +366,25 @@ def test_comparison_table_marks_what_did_not_reproduce(synthesized):
 def test_artifact_round_trip(tmp_path, synthesized):
     path = tmp_path / "design.json"
     save_artifact(synthesized, path)
-    assert not list(tmp_path.glob(".*.tmp"))          # atomic: no temporary left behind
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic: no temporary left behind
     loaded = load_artifact(path)
-    for key in ("A", "B", "C", "B_v", "B2", "G", "H", "E", "L1", "L", "A0", "F", "L_r", "x0_obs", "A_p"):
+    for key in (
+        "A",
+        "B",
+        "C",
+        "B_v",
+        "B2",
+        "G",
+        "H",
+        "E",
+        "L1",
+        "L",
+        "A0",
+        "F",
+        "L_r",
+        "x0_obs",
+        "A_p",
+    ):
         assert isinstance(loaded[key], np.ndarray)
         assert np.array_equal(loaded[key], np.asarray(synthesized[key], dtype=float)), key
     assert np.array_equal(loaded["coordinates"]["T_x"], synthesized["coordinates"]["T_x"])
@@ -307,8 +396,10 @@ def test_artifact_round_trip(tmp_path, synthesized):
     json.dumps(synthesized.to_dict(), allow_nan=False)
 
 
+@pytest.mark.slow  # issue 22: not in make test-fast
 def test_min_gamma_sdp_agrees_with_the_feasibility_bisection(synthesized, plant):
     from cosim.design.pipeline import GAMMA_BISECTION_RTOL, _bisect
+
     model, _, coords, dp = plant
     Ti = np.linalg.inv(coords.T_x)
     args = (dp, synthesized["G"], synthesized["E"], Ti.T @ model.Q @ Ti, model.R)
@@ -328,15 +419,23 @@ def test_min_gamma_sdp_agrees_with_the_feasibility_bisection(synthesized, plant)
     assert g_min * (1 - 1e-6) <= g_bisect <= g_min * (1 + 2 * GAMMA_BISECTION_RTOL)
 
 
+@pytest.mark.slow  # issue 22: not in make test-fast
 def test_background_status_is_the_status(synthesized, plant):
-    # The pipeline solves the feasibility checks and the SCS second opinion in a background thread on
-    # data compiled in the calling thread: the same status as solving in place.
+    # The pipeline solves the feasibility checks and the SCS second opinion in a background thread
+    # on data compiled in the calling thread: the same status as solving in place.
     model, _, coords, dp = plant
     Ti = np.linalg.inv(coords.T_x)
     args = (dp, synthesized["G"], synthesized["E"], Ti.T @ model.Q @ Ti, model.R)
     feas = Synthesis(*args)
-    g_ok, g_bound = 1.05 * synthesized["solver"]["synthesis"]["smallest_feasible_gamma_2"], synthesized["gamma_2_bound"]
-    pending = [feas.start_status(g_ok), feas.start_status(g_bound), feas.start_status(g_bound, solver="SCS")]
+    g_ok, g_bound = (
+        1.05 * synthesized["solver"]["synthesis"]["smallest_feasible_gamma_2"],
+        synthesized["gamma_2_bound"],
+    )
+    pending = [
+        feas.start_status(g_ok),
+        feas.start_status(g_bound),
+        feas.start_status(g_bound, solver="SCS"),
+    ]
     got = [job.result() for job in pending]
     assert got == [feas.status(g_ok), feas.status(g_bound), feas.status(g_bound, solver="SCS")]
     assert got[0] == "optimal" and got[2] == "infeasible"
@@ -346,11 +445,17 @@ def test_background_status_is_the_status(synthesized, plant):
 def test_inaccurate_solutions_are_refused(plant, monkeypatch):
     model, _, coords, dp = plant
     Ti = np.linalg.inv(coords.T_x)
-    synth = Synthesis(dp, gain_G(dp.B2, dp.C, dp.B), normalise_E(model.E, dp.C, dp.B), Ti.T @ model.Q @ Ti, model.R,
-                      include_37=False)
+    synth = Synthesis(
+        dp,
+        gain_G(dp.B2, dp.C, dp.B),
+        normalise_E(model.E, dp.C, dp.B),
+        Ti.T @ model.Q @ Ti,
+        model.R,
+        include_37=False,
+    )
 
     class Inaccurate:
-        status = "optimal_inaccurate"      # in cvxpy's SOLUTION_PRESENT, but not accepted here
+        status = "optimal_inaccurate"  # in cvxpy's SOLUTION_PRESENT, but not accepted here
         value = 0.0
 
         def solve(self, **kwargs):
@@ -376,7 +481,7 @@ def test_uncontrollable_pair_fails_A1(plant):
 
 def test_cache_gives_independent_copies_and_follows_the_file(tmp_path):
     first = build_design("paper")
-    first.data["F"][0, 0] = 99.0                 # mutating a result must not leak into the next
+    first.data["F"][0, 0] = 99.0  # mutating a result must not leak into the next
     assert build_design("paper")["F"][0, 0] != 99.0
     model = tmp_path / "model.toml"
     text = DEFAULT_MODEL_PATH.read_text(encoding="utf-8")

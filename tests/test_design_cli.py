@@ -12,6 +12,9 @@ from cosim import PROJECT_ROOT
 from cosim.cli import main
 from cosim.design.model import DEFAULT_MODEL_PATH
 
+# Not in `make test-fast` (issue 22): cosim design processes (the synthesis).
+pytestmark = pytest.mark.slow
+
 MODEL_TEXT = DEFAULT_MODEL_PATH.read_text(encoding="utf-8")
 
 
@@ -23,14 +26,26 @@ def _edit(text, pattern, replacement):
 
 BAD_MODELS = {
     # A_p with a row missing: 3x4
-    "wrong_shape": (r"A_p = \[\n  \[-0.4623,  0.0004, -0.5248,  0.0    \],\n", "A_p = [\n", "plant.A_p"),
+    "wrong_shape": (
+        r"A_p = \[\n  \[-0.4623,  0.0004, -0.5248,  0.0    \],\n",
+        "A_p = [\n",
+        "plant.A_p",
+    ),
     # Q given as a 2x3 block
     "non_square_Q": (r"Q = \[.*?\n\]\n", "Q = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n", "lqr.Q"),
     # alpha made statically unstable: the invariant zero of (A, B, C) moves to +0.54 (A3 fails)
-    "A3_fails": (r"\[ 1.1071, -0.0021, -0.5655,  0.0    \]", "[ 1.1071, -0.0021, 0.5655, 0.0 ]", "assumptions.A3"),
+    "A3_fails": (
+        r"\[ 1.1071, -0.0021, -0.5655,  0.0    \]",
+        "[ 1.1071, -0.0021, 0.5655, 0.0 ]",
+        "assumptions.A3",
+    ),
     # elevator and stabilizer columns made parallel: rank B = 1 (A2 fails)
-    "A2_fails": (r"B_p = \[.*?\n\]\n", "B_p = [\n [-0.6228, -1.2456, 0.0599],\n [0.0, 0.0, 5.7071],\n"
-                 " [-0.0352, -0.0704, -0.0085],\n [0.0, 0.0, 0.0],\n]\n", "assumptions.A2"),
+    "A2_fails": (
+        r"B_p = \[.*?\n\]\n",
+        "B_p = [\n [-0.6228, -1.2456, 0.0599],\n [0.0, 0.0, 5.7071],\n"
+        " [-0.0352, -0.0704, -0.0085],\n [0.0, 0.0, 0.0],\n]\n",
+        "assumptions.A2",
+    ),
 }
 
 
@@ -52,8 +67,13 @@ def test_bad_design_model_is_one_line_and_exit_2(case, tmp_path, capsys):
 
 def test_design_command_writes_artifact_and_table(tmp_path):
     out = tmp_path / "design.json"
-    proc = subprocess.run([sys.executable, "-m", "cosim", "design", "--gains", "synthesized", "--out", str(out)],
-                          cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim", "design", "--gains", "synthesized", "--out", str(out)],
+        cwd=PROJECT_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     assert data["gains"] == "synthesized"
@@ -66,6 +86,8 @@ def test_design_command_writes_artifact_and_table(tmp_path):
 
 
 def test_missing_model_file_is_exit_2(tmp_path, capsys):
-    status = main(["design", "--model", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "d.json")])
+    status = main(
+        ["design", "--model", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "d.json")]
+    )
     assert status == 2
     assert "file not found" in capsys.readouterr().err

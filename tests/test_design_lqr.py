@@ -1,9 +1,10 @@
-"""The LQR servo baseline (issue 13, item 2): the shipped system file is what the design step writes,
-and, read back as the harness reads it, closes a stable loop on the paper's linearization that tracks
-an FPA step with zero steady-state error.
+"""The LQR servo baseline (issue 13, item 2): the shipped system file is what the design step
+writes, and, read back as the harness reads it, closes a stable loop on the paper's linearization
+that tracks an FPA step with zero steady-state error.
 
 The closed loops below are built from the file's A, B, C, D and the design-model file directly, not
 from the design code's own matrices.
+
 """
 
 import math
@@ -18,6 +19,9 @@ from cosim import PROJECT_ROOT
 from cosim.cli import main
 from cosim.design.lqr import INPUTS, MAX_DEVIATION, OUTPUTS, design_lqr, system_record
 from cosim.design.model import load_design_model
+
+# Not in `make test-fast` (issue 22): the LQR design and its flights.
+pytestmark = pytest.mark.slow
 
 SHIPPED = PROJECT_ROOT / "controllers" / "lqr_servo.toml"
 DEG = math.pi / 180.0
@@ -59,11 +63,18 @@ def _loop(system):
     controller as the harness flies it: w = [x, fpa_ref - fpa, vtas_ref - vtas] (deviations)."""
     model = load_design_model()
     A, B, C, D = (np.array(system[k], dtype=float) for k in ("A", "B", "C", "D"))
-    assert system["inputs"] == ["q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_error_rad", "vtas_error_mps"]
+    assert system["inputs"] == [
+        "q_rad_s",
+        "vtas_mps",
+        "alpha_rad",
+        "theta_rad",
+        "fpa_error_rad",
+        "vtas_error_mps",
+    ]
     n, k = model.A_p.shape[0], A.shape[0]
     # fpa = theta - alpha, vtas = V: the error rows of w are r - C_t x
     C_t = np.array([[0.0, 0.0, -1.0, 1.0], [0.0, 1.0, 0.0, 0.0]])
-    W_x = np.vstack([np.eye(n), -C_t])              # w = W_x x + W_r r
+    W_x = np.vstack([np.eye(n), -C_t])  # w = W_x x + W_r r
     W_r = np.vstack([np.zeros((n, 2)), np.eye(2)])
     A_cl = np.block([[model.A_p + model.B_p @ D @ W_x, model.B_p @ C], [B @ W_x, A]])
     B_cl = np.vstack([model.B_p @ D @ W_r, B @ W_r])
@@ -74,7 +85,9 @@ def test_closed_loop_on_the_design_model_is_stable(shipped):
     A_cl, _, _, model, (A, B, C, D), k = _loop(shipped)
     eig = np.linalg.eigvals(A_cl)
     assert eig.real.max() < 0
-    recorded = np.array([complex(re, im) for re, im in shipped["provenance"]["closed_loop_eigenvalues"]])
+    recorded = np.array(
+        [complex(re, im) for re, im in shipped["provenance"]["closed_loop_eigenvalues"]]
+    )
     assert np.allclose(np.sort_complex(eig), np.sort_complex(recorded), rtol=1e-9, atol=1e-12)
     # As the harness flies it: the controller sampled by ZOH at 120 Hz, the plant continuous
     # (discretized exactly over the hold).
@@ -98,9 +111,16 @@ def test_one_degree_fpa_step_on_the_linear_model_has_no_steady_state_error(shipp
     n = model.A_p.shape[0]
     r = np.array([1.0 * DEG, 0.0])
     slowest = -np.linalg.eigvals(A_cl).real.max()
-    t_end = 25.0 / slowest                          # e^-25 of the slowest mode left
-    sol = solve_ivp(lambda t, z: A_cl @ z + B_cl @ r, (0.0, t_end), np.zeros(n + k), method="LSODA",
-                    rtol=1e-10, atol=1e-13, dense_output=True)
+    t_end = 25.0 / slowest  # e^-25 of the slowest mode left
+    sol = solve_ivp(
+        lambda t, z: A_cl @ z + B_cl @ r,
+        (0.0, t_end),
+        np.zeros(n + k),
+        method="LSODA",
+        rtol=1e-10,
+        atol=1e-13,
+        dense_output=True,
+    )
     assert sol.success
     y = C_t @ sol.y[:n]
     fpa_deg, vtas = y[0] / DEG, y[1]
@@ -127,13 +147,22 @@ def test_design_law_lqr_writes_the_system_file(tmp_path, shipped, capsys):
     assert main(["design", "--law", "lqr", "--out", str(out)]) == 0
     with open(out, "rb") as fh:
         written = tomllib.load(fh)
-    _close({k: v for k, v in written.items() if k != "provenance"}, {k: v for k, v in shipped.items() if k != "provenance"})
+    _close(
+        {k: v for k, v in written.items() if k != "provenance"},
+        {k: v for k, v in shipped.items() if k != "provenance"},
+    )
     assert "closed-loop eigenvalues" in capsys.readouterr().out
-    assert not [p for p in tmp_path.iterdir() if p.name != "lqr.toml"]          # atomic: no temporary left
+    assert not [p for p in tmp_path.iterdir() if p.name != "lqr.toml"]  # atomic: no temporary left
 
 
-@pytest.mark.parametrize("args", [["--out", "{dir}"], ["--gains", "paper", "--out", "{dir}/x.toml"],
-                                  ["--allocation-weights", "1", "0.1", "--out", "{dir}/x.toml"]])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--out", "{dir}"],
+        ["--gains", "paper", "--out", "{dir}/x.toml"],
+        ["--allocation-weights", "1", "0.1", "--out", "{dir}/x.toml"],
+    ],
+)
 def test_design_law_lqr_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args):
     args = [a.format(dir=tmp_path) for a in args]
     before = sorted(tmp_path.iterdir())

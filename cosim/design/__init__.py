@@ -3,8 +3,8 @@
 The only package that imports cvxpy. Entry point: :func:`build_design`.
 
 ``build_design`` and ``GAIN_SETS`` are loaded on first use, so that a flight that only reads a
-finished design (``cosim.design.artifact``) does not import cvxpy and python-control (~1 s): campaign
-and nightly workers fly designs built once in the parent process.
+finished design (``cosim.design.artifact``) does not import cvxpy and python-control (~1 s):
+campaign and nightly workers fly designs built once in the parent process.
 """
 
 __all__ = ["GAIN_SETS", "build_design"]

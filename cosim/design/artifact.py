@@ -9,10 +9,40 @@ import numpy as np
 from cosim.infra.outputs import write_json_atomic
 
 #: Keys whose values are matrices/vectors (numpy arrays after load_artifact).
-MATRIX_KEYS = ("A", "B", "C", "B_r", "C_c", "B_v", "B1", "B2", "G", "H", "E", "L1", "L2", "L", "A0", "A_h", "F",
-               "L_r", "Q", "R", "x0_obs", "A_p", "B_p", "C_p", "A_delta", "A_delta_design", "N")
-NESTED_MATRIX_KEYS = {"coordinates": ("T_x", "T_y", "T_u"), "adaptive": ("P0",),
-                      "lmi_solution": ("X1", "X11", "X12", "X2", "Y", "Z", "N")}
+MATRIX_KEYS = (
+    "A",
+    "B",
+    "C",
+    "B_r",
+    "C_c",
+    "B_v",
+    "B1",
+    "B2",
+    "G",
+    "H",
+    "E",
+    "L1",
+    "L2",
+    "L",
+    "A0",
+    "A_h",
+    "F",
+    "L_r",
+    "Q",
+    "R",
+    "x0_obs",
+    "A_p",
+    "B_p",
+    "C_p",
+    "A_delta",
+    "A_delta_design",
+    "N",
+)
+NESTED_MATRIX_KEYS = {
+    "coordinates": ("T_x", "T_y", "T_u"),
+    "adaptive": ("P0",),
+    "lmi_solution": ("X1", "X11", "X12", "X2", "Y", "Z", "N"),
+}
 
 
 def _jsonable(obj):
@@ -47,7 +77,8 @@ class Design:
         return self.data[key]
 
     def to_dict(self):
-        """JSON-ready dict (lists, not arrays); includes the comparison table under ``comparison``."""
+        """JSON-ready dict (lists, not arrays); includes the comparison table under
+        ``comparison``."""
         out = _jsonable(self.data)
         out["comparison"] = _jsonable(self.table)
         return out
@@ -55,7 +86,11 @@ class Design:
 
 def save_artifact(design_or_dict, path):
     """Write the artifact as JSON, atomically (a temporary file renamed into place)."""
-    obj = design_or_dict.to_dict() if isinstance(design_or_dict, Design) else _jsonable(design_or_dict)
+    obj = (
+        design_or_dict.to_dict()
+        if isinstance(design_or_dict, Design)
+        else _jsonable(design_or_dict)
+    )
     write_json_atomic(path, obj)
 
 
@@ -67,7 +102,8 @@ def load_artifact(path):
 
 
 def arrays_from_dict(data):
-    """Convert the matrix entries of a JSON-form artifact dict to float numpy arrays (in place copy)."""
+    """Convert the matrix entries of a JSON-form artifact dict to float numpy arrays (in place
+    copy)."""
     data = dict(data)
     for key in MATRIX_KEYS:
         if key in data and data[key] is not None:

@@ -26,21 +26,34 @@ def check_assumptions(dplant, source):
     m = B.shape[1]
     margin = controllability_margin(A, B_v)
     if not margin > CONTROLLABILITY_MIN:
-        raise DesignModelError(source, "assumptions.A1",
-                               f"(A, B_v) is not controllable: PBH margin {margin:.3g} <= {CONTROLLABILITY_MIN:g}")
+        raise DesignModelError(
+            source,
+            "assumptions.A1",
+            f"(A, B_v) is not controllable: PBH margin {margin:.3g} <= {CONTROLLABILITY_MIN:g}",
+        )
     rank_cb, rank_b = numerical_rank(C @ B), numerical_rank(B)
     if not rank_cb == rank_b == m:
-        raise DesignModelError(source, "assumptions.A2", f"rank(CB) = {rank_cb}, rank(B) = {rank_b}, m = {m}: need all equal")
+        raise DesignModelError(
+            source,
+            "assumptions.A2",
+            f"rank(CB) = {rank_cb}, rank(B) = {rank_b}, m = {m}: need all equal",
+        )
     zeros = invariant_zeros(A, B, C)
     unstable = [z for z in zeros if z.real > -ZERO_STABILITY_MARGIN]
     if unstable:
         shown = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in zeros)
-        raise DesignModelError(source, "assumptions.A3", f"(A, B, C) is not minimum phase: invariant zeros {shown}")
+        raise DesignModelError(
+            source, "assumptions.A3", f"(A, B, C) is not minimum phase: invariant zeros {shown}"
+        )
     return {
-        "A1": True, "A2": True, "A3": True,
+        "A1": True,
+        "A2": True,
+        "A3": True,
         "details": {
             "A1_pbh_margin": margin,
-            "A2_rank_CB": rank_cb, "A2_rank_B": rank_b, "m": m,
+            "A2_rank_CB": rank_cb,
+            "A2_rank_B": rank_b,
+            "m": m,
             "A3_invariant_zeros": [[float(z.real), float(z.imag)] for z in zeros],
         },
     }, zeros

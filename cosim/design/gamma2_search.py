@@ -15,7 +15,14 @@ import numpy as np
 from scipy.optimize import minimize
 
 from cosim.design import build_design
-from cosim.design.model import PAPER_F_READING, augment, design_coordinates, load_design_model, printed_F_readings, to_design
+from cosim.design.model import (
+    PAPER_F_READING,
+    augment,
+    design_coordinates,
+    load_design_model,
+    printed_F_readings,
+    to_design,
+)
 from cosim.design.robustness import gamma_2
 from cosim.design.uio import build_observer
 
@@ -34,12 +41,19 @@ def search(maxiter=2000):
         value, _ = gamma_2(dp, obs, G, f.reshape(1, -1))
         return value if np.isfinite(value) else 1e6
 
-    starts = {"synthesized F": design["F"], "printed F (a)": printed_F_readings(model, coords)[PAPER_F_READING],
-              "LQR gain": design["lqr"]["K"]}
+    starts = {
+        "synthesized F": design["F"],
+        "printed F (a)": printed_F_readings(model, coords)[PAPER_F_READING],
+        "LQR gain": design["lqr"]["K"],
+    }
     found = []
     for name, F0 in starts.items():
-        res = minimize(cost, np.asarray(F0, dtype=float).ravel(), method="Nelder-Mead",
-                       options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-6})
+        res = minimize(
+            cost,
+            np.asarray(F0, dtype=float).ravel(),
+            method="Nelder-Mead",
+            options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-6},
+        )
         found.append((name, float(res.fun), res.x.reshape(1, -1) @ coords.T_x))
     bounds = (design["gamma_2_bound"], 1.0 / design["gamma_a_A_delta_as_printed"]["value"])
     return found, bounds
@@ -51,8 +65,14 @@ def main(argv=None):
     args = parser.parse_args(argv)
     found, bounds = search(args.maxiter)
     for name, value, F in found:
-        print(f"from {name:14s}: ||G~_a||_inf = {value:.4f} at F (physical) = {np.round(F, 4).tolist()}")
-    print(f"small-gain bounds 1/gamma_a: {bounds[0]:.4f} (A^delta on physical x), {bounds[1]:.4f} (as printed)")
+        print(
+            f"from {name:14s}: ||G~_a||_inf = {value:.4f} at F (physical) = "
+            f"{np.round(F, 4).tolist()}"
+        )
+    print(
+        f"small-gain bounds 1/gamma_a: {bounds[0]:.4f} (A^delta on physical x), {bounds[1]:.4f} "
+        "(as printed)"
+    )
     return 0
 
 

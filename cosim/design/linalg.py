@@ -73,7 +73,10 @@ def hinf_norm(A, B, C, tol=1e-6):
         return np.inf, np.nan
     n = A.shape[0]
     omegas = np.concatenate([[0.0], np.logspace(-4, 4, 400)])
-    resolvents = np.linalg.solve(1j * omegas[:, None, None] * np.eye(n)[None] - A[None], np.broadcast_to(B, (omegas.size,) + B.shape))
+    resolvents = np.linalg.solve(
+        1j * omegas[:, None, None] * np.eye(n)[None] - A[None],
+        np.broadcast_to(B, (omegas.size,) + B.shape),
+    )
     gains = np.linalg.svd(C[None] @ resolvents, compute_uv=False)[:, 0]
     k = int(np.argmax(gains))
     lo, w_peak = float(gains[k]), float(omegas[k])

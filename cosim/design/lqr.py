@@ -1,9 +1,10 @@
-"""The linear baseline: an LQR servo with integral action on the flight-path-angle and airspeed errors.
+"""The linear baseline: an LQR servo with integral action on the flight-path-angle and airspeed
+errors.
 
 Designed on the paper's linearization, the design model of :mod:`cosim.design.model`
-(``aircraft/b747_ftc/design_model.toml``: ``x_p = [q_rad_s, vtas_mps, alpha_rad, theta_rad]``,
-``u = [elevator_rad, stabilizer_rad, epr]``, deviations from trim, SI and radians), without the paper's
-PI autothrottle: the LQR commands EPR itself. The tracked outputs are the design model's own: the
+(``aircraft/b747_ftc/design_model.toml``: ``x_p = [q_rad_s, vtas_mps, alpha_rad, theta_rad]``, ``u =
+[elevator_rad, stabilizer_rad, epr]``, deviations from trim, SI and radians), without the paper's PI
+autothrottle: the LQR commands EPR itself. The tracked outputs are the design model's own: the
 flight-path angle ``C_c`` (``theta - alpha``) and the autothrottle's speed row ``C_1`` (``vtas``).
 
 Augmented plant, ``z = [x_p, xi]`` with ``xi' = [fpa_error_rad, vtas_error_mps]`` (reference minus
@@ -18,8 +19,9 @@ controller rate)::
     xi' = [0] xi + [0, I] w,     u = -K_i xi + [-K_x, 0] w,
     w = [q_rad_s, vtas_mps, alpha_rad, theta_rad, fpa_error_rad, vtas_error_mps]
 
-The weights are Bryson's rule on the maximum deviations of :data:`MAX_DEVIATION`, each with its reason in
-:data:`MAX_DEVIATION_REASON`; they were fixed before the design was flown (docs/design.md, "LQR baseline").
+The weights are Bryson's rule on the maximum deviations of :data:`MAX_DEVIATION`, each with its
+reason in :data:`MAX_DEVIATION_REASON`; they were fixed before the design was flown (docs/design.md,
+"LQR baseline").
 """
 
 import json
@@ -59,19 +61,26 @@ MAX_DEVIATION = {
     "epr": 0.1,
 }
 MAX_DEVIATION_REASON = {
-    "q_rad_s": "3 deg/s: a transport's pitch rate in normal manoeuvres is a few deg/s; a 1 deg FPA change needs less",
+    "q_rad_s": "3 deg/s: a transport's pitch rate in normal manoeuvres is a few deg/s; a 1 deg FPA "
+    "change needs less",
     "vtas_mps": "2.5 m/s (~5 kt): the usual speed-hold tolerance",
-    "alpha_rad": "2 deg: trim alpha is 5 deg; stays clear of the stall and inside the linearization",
+    "alpha_rad": (
+        "2 deg: trim alpha is 5 deg; stays clear of the stall and inside the linearization"
+    ),
     "theta_rad": "5 deg: attitude must follow the FPA command, so it is penalised loosely",
     "int_fpa_error_rad_s": "1 deg s: a 0.2 deg FPA error is integrated away in about 5 s",
     "int_vtas_error_m": "5 m: a 1 m/s speed error is integrated away in about 5 s",
-    "elevator_rad": "5 deg: a quarter of the travel to the -20 deg stop, leaving authority for faults and gusts",
-    "stabilizer_rad": "0.5 deg: the B747 trim jackscrew is slow (the airframe flies 1 deg/s against the elevator's "
-                      "37 deg/s); R_stab/R_elev = (5/0.5)^2 = 100 makes the LQR move the stabilizer about 0.022 x the "
-                      "elevator (the ratio of their pitch effectiveness, 2.18, over 100), i.e. below 1 deg/s while "
-                      "the elevator moves at its 37 deg/s limit",
-    "epr": "0.1: about 16 % of rated thrust around the 25.6 % trim; keeps the engine demand moderate (the design "
-           "model has no engine lag)",
+    "elevator_rad": "5 deg: a quarter of the travel to the -20 deg stop, leaving authority for "
+    "faults and gusts",
+    "stabilizer_rad": "0.5 deg: the B747 trim jackscrew is slow (the airframe flies 1 deg/s "
+    "against the elevator's "
+    "37 deg/s); R_stab/R_elev = (5/0.5)^2 = 100 makes the LQR move the stabilizer about 0.022 x "
+    "the "
+    "elevator (the ratio of their pitch effectiveness, 2.18, over 100), i.e. below 1 deg/s while "
+    "the elevator moves at its 37 deg/s limit",
+    "epr": "0.1: about 16 % of rated thrust around the 25.6 % trim; keeps the engine demand "
+    "moderate (the design "
+    "model has no engine lag)",
 }
 
 
@@ -118,13 +127,22 @@ def _tracked_outputs(model):
     """``C_t = [C_fpa; C_V]`` on the plant state: the design model's FPA row ``C_c`` (its augmented
     state is ``[x_r, x_p]``) and the autothrottle's speed row ``C_1``."""
     if tuple(model.plant_state_names) != PLANT_STATES:
-        raise DesignModelError(model.source, "plant.state_names", f"the LQR servo reads the states {list(PLANT_STATES)}, "
-                               f"got {list(model.plant_state_names)}")
+        raise DesignModelError(
+            model.source,
+            "plant.state_names",
+            f"the LQR servo reads the states {list(PLANT_STATES)}, "
+            f"got {list(model.plant_state_names)}",
+        )
     if tuple(model.plant_input_names) != PLANT_INPUTS:
-        raise DesignModelError(model.source, "plant.input_names", f"the LQR servo commands {list(PLANT_INPUTS)}, "
-                               f"got {list(model.plant_input_names)}")
+        raise DesignModelError(
+            model.source,
+            "plant.input_names",
+            f"the LQR servo commands {list(PLANT_INPUTS)}, got {list(model.plant_input_names)}",
+        )
     if model.C_c.shape[0] != 1 or model.C_c[0, 0] != 0.0:
-        raise DesignModelError(model.source, "augmented.C_c", "must be one row (the FPA) not reading x_r")
+        raise DesignModelError(
+            model.source, "augmented.C_c", "must be one row (the FPA) not reading x_r"
+        )
     return np.vstack([model.C_c[:, 1:], model.C_1])
 
 
@@ -135,8 +153,8 @@ def _lqr(A, B, Q, R):
 
 
 def _margins(A_z, B_z, K):
-    """Per plant input ``j``: the loop broken at ``u_j`` with the other inputs closed,
-    ``L_j(s) = K_j (sI - A_z + B_z' K')^-1 B_zj`` (negative feedback). Phase margin (deg) at the gain
+    """Per plant input ``j``: the loop broken at ``u_j`` with the other inputs closed, ``L_j(s) =
+    K_j (sI - A_z + B_z' K')^-1 B_zj`` (negative feedback). Phase margin (deg) at the gain
     crossover, the delay margin it allows (s), and the gain increase and reduction (dB) that reach
     -180 deg, from a dense frequency sweep (1e-4 to 1e3 rad/s); ``inf`` where there is no crossing.
     A sweep, not a certificate: its resolution is 1/20000 of the decade range."""
@@ -146,27 +164,33 @@ def _margins(A_z, B_z, K):
     for j, name in enumerate(OUTPUTS):
         others = [i for i in range(K.shape[0]) if i != j]
         A_j = A_z - B_z[:, others] @ K[others]
-        resp = np.linalg.solve(1j * omegas[:, None, None] * np.eye(n)[None] - A_j[None],
-                               np.broadcast_to(B_z[:, j:j + 1], (omegas.size, n, 1)))
+        resp = np.linalg.solve(
+            1j * omegas[:, None, None] * np.eye(n)[None] - A_j[None],
+            np.broadcast_to(B_z[:, j : j + 1], (omegas.size, n, 1)),
+        )
         L = (K[j] @ resp)[:, 0]
         mag, phase = np.abs(L), np.unwrap(np.angle(L))
         pm, wc = math.inf, None
         cross = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
         for k in cross:
-            ph = math.degrees(phase[k]) % 360.0 - 180.0       # distance of arg L from -180 deg
+            ph = math.degrees(phase[k]) % 360.0 - 180.0  # distance of arg L from -180 deg
             if abs(ph) < abs(pm):
                 pm, wc = ph, float(omegas[k])
-        up, down = math.inf, math.inf                        # gain increase / reduction to instability
+        up, down = math.inf, math.inf  # gain increase / reduction to instability
         for k in np.nonzero(np.diff(np.sign(np.sin(phase))))[0]:
-            if np.cos(phase[k]) < 0:                         # arg L = -180 deg (mod 360)
+            if np.cos(phase[k]) < 0:  # arg L = -180 deg (mod 360)
                 db = -20.0 * math.log10(mag[k])
                 if db > 0:
                     up = min(up, db)
                 else:
                     down = min(down, -db)
-        out[name] = {"phase_margin_deg": pm, "crossover_rad_s": wc,
-                     "delay_margin_s": math.radians(pm) / wc if wc else math.inf,
-                     "gain_margin_up_db": up, "gain_margin_down_db": down}
+        out[name] = {
+            "phase_margin_deg": pm,
+            "crossover_rad_s": wc,
+            "delay_margin_s": math.radians(pm) / wc if wc else math.inf,
+            "gain_margin_up_db": up,
+            "gain_margin_down_db": down,
+        }
     return out
 
 
@@ -205,9 +229,25 @@ def design_lqr(model_path=None):
     eig = np.linalg.eigvals(A_z - B_z @ K)
     eig = np.array(sorted(eig, key=lambda z: (z.real, z.imag)))
     if not np.all(eig.real < 0):
-        raise DesignModelError(model.source, "plant", "the LQR servo does not stabilize the design model")
-    return LQRServo(K=K, A=A, B=B, C=C, D=D, Q=Q, R=R, A_z=A_z, B_z=B_z, B_r=B_r, C_t=C_t,
-                    closed_loop_eigenvalues=eig, margins=_margins(A_z, B_z, K), source=str(path))
+        raise DesignModelError(
+            model.source, "plant", "the LQR servo does not stabilize the design model"
+        )
+    return LQRServo(
+        K=K,
+        A=A,
+        B=B,
+        C=C,
+        D=D,
+        Q=Q,
+        R=R,
+        A_z=A_z,
+        B_z=B_z,
+        B_r=B_r,
+        C_t=C_t,
+        closed_loop_eigenvalues=eig,
+        margins=_margins(A_z, B_z, K),
+        source=str(path),
+    )
 
 
 def _relative(path):
@@ -221,9 +261,9 @@ def _relative(path):
 def system_record(servo, revision=None):
     """The statespace system file's content as a dict (TOML-ready: floats, strings, lists, tables).
 
-    Keys: ``inputs``, ``outputs``, ``time = "continuous"``, ``A``, ``B``, ``C``, ``D`` (row-major nested
-    lists), and ``provenance``: the design model and its SHA-256, the method, Bryson's maxima and
-    their reasons, ``Q``/``R`` diagonals, ``K``, the closed-loop eigenvalues and margins on the
+    Keys: ``inputs``, ``outputs``, ``time = "continuous"``, ``A``, ``B``, ``C``, ``D`` (row-major
+    nested lists), and ``provenance``: the design model and its SHA-256, the method, Bryson's maxima
+    and their reasons, ``Q``/``R`` diagonals, ``K``, the closed-loop eigenvalues and margins on the
     design model, and the git revision (``revision``; default: the checkout's).
     """
     from cosim.infra.provenance import git_revision, hash_file
@@ -237,17 +277,24 @@ def system_record(servo, revision=None):
         "inputs": list(INPUTS),
         "outputs": list(OUTPUTS),
         "time": "continuous",
-        "A": servo.A.tolist(), "B": servo.B.tolist(), "C": servo.C.tolist(), "D": servo.D.tolist(),
+        "A": servo.A.tolist(),
+        "B": servo.B.tolist(),
+        "C": servo.C.tolist(),
+        "D": servo.D.tolist(),
         "provenance": {
-            "what": "LQR servo with integral action on the FPA and airspeed errors (the linear baseline); "
-                    "inputs and outputs are deviations from trim (signals = \"deviation\")",
+            "what": "LQR servo with integral action on the FPA and airspeed errors (the linear "
+            "baseline); "
+            'inputs and outputs are deviations from trim (signals = "deviation")',
             "designed_on": _relative(servo.source),
             "design_model_sha256": hash_file(servo.source),
             "plant": "A_p, B_p of the design model: x = [q_rad_s, vtas_mps, alpha_rad, theta_rad], "
-                     "u = [elevator_rad, stabilizer_rad, epr]; tracked: fpa = C_c x (theta - alpha), vtas = C_1 x",
+            "u = [elevator_rad, stabilizer_rad, epr]; tracked: fpa = C_c x (theta - alpha), vtas "
+            "= C_1 x",
             "method": "K = lqr(A_z, B_z, Q, R) on z = [x, int fpa_error dt, int vtas_error dt] "
-                      "(scipy.linalg.solve_continuous_are); u = -K_x x - K_i xi, xi' = [fpa_error, vtas_error]",
-            "weights": "Bryson's rule: Q_ii = 1/max_i^2, R_jj = 1/max_j^2, maxima fixed before the design was flown",
+            "(scipy.linalg.solve_continuous_are); u = -K_x x - K_i xi, xi' = [fpa_error, "
+            "vtas_error]",
+            "weights": "Bryson's rule: Q_ii = 1/max_i^2, R_jj = 1/max_j^2, maxima fixed before the "
+            "design was flown",
             "state_names": list(PLANT_STATES + STATES),
             "Q_diag": np.diag(servo.Q).tolist(),
             "R_diag": np.diag(servo.R).tolist(),
@@ -259,7 +306,10 @@ def system_record(servo, revision=None):
             "git_revision": git_revision() if revision is None else revision,
             "max_deviation": dict(MAX_DEVIATION),
             "max_deviation_reason": dict(MAX_DEVIATION_REASON),
-            "margins": {name: {k: v for k, v in mg.items() if v is not None} for name, mg in servo.margins.items()},
+            "margins": {
+                name: {k: v for k, v in mg.items() if v is not None}
+                for name, mg in servo.margins.items()
+            },
         },
     }
 
@@ -273,9 +323,9 @@ def _toml_value(value):
             return "nan"
         if math.isinf(x):
             return "inf" if x > 0 else "-inf"
-        return repr(x)                       # shortest round-trip form; TOML accepts it (1e-05, -0.0)
+        return repr(x)  # shortest round-trip form; TOML accepts it (1e-05, -0.0)
     if isinstance(value, str):
-        return json.dumps(value)             # a TOML basic string: JSON escapes are TOML escapes
+        return json.dumps(value)  # a TOML basic string: JSON escapes are TOML escapes
     if isinstance(value, (list, tuple)):
         if value and all(isinstance(v, (list, tuple)) for v in value):
             return "[\n" + "".join(f"  {_toml_value(v)},\n" for v in value) + "]"
@@ -299,9 +349,14 @@ def dumps_toml(record, _prefix=""):
 
 
 def write_system_file(servo, path, revision=None):
-    """Write the servo as a statespace system file (TOML, atomically: a temporary renamed into place)."""
+    """Write the servo as a statespace system file (TOML, atomically: a temporary renamed into
+    place)."""
     from cosim.infra.outputs import write_text_atomic
 
-    header = ("# LQR servo with FPA and airspeed integral action, the linear baseline (kind = \"statespace\",\n"
-              "# signals = \"deviation\"). Written by `python -m cosim design --law lqr`; do not edit by hand.\n")
+    header = (
+        "# LQR servo with FPA and airspeed integral action, the linear baseline (kind = "
+        '"statespace",\n'
+        '# signals = "deviation"). Written by `python -m cosim design --law lqr`; do not edit by '
+        "hand.\n"
+    )
     write_text_atomic(path, header + dumps_toml(system_record(servo, revision)))

@@ -13,15 +13,20 @@ DET_MIN = 1e-9
 
 
 def closed_loop(plant, obs, G, F):
-    """(28)-(30): ``A~_a``, ``B~_a``, ``C~_a`` in the (e, x^) coordinates, and ``A_c = (I - B_v G C) A``."""
+    """(28)-(30): ``A~_a``, ``B~_a``, ``C~_a`` in the (e, x^) coordinates, and ``A_c = (I - B_v G C)
+    A``."""
     A, C, B_v, n, l = plant.A, plant.C, plant.B_v, plant.A.shape[0], plant.l
     I = np.eye(n)
     A_c = (I - B_v @ G @ C) @ A
     A0 = obs.A0
     Aa = np.block([[A0, np.zeros((n, n))], [A_c - A0, A_c - B_v @ F]])
-    Bt = np.vstack([np.eye(n - l), np.zeros((l, n - l))])          # B~ of (22)
-    Ba = np.block([[I - obs.H @ C, np.zeros((n, n - l)), np.zeros((n, n - l))],
-                   [obs.H @ C - B_v @ G @ C, Bt, Bt]])
+    Bt = np.vstack([np.eye(n - l), np.zeros((l, n - l))])  # B~ of (22)
+    Ba = np.block(
+        [
+            [I - obs.H @ C, np.zeros((n, n - l)), np.zeros((n, n - l))],
+            [obs.H @ C - B_v @ G @ C, Bt, Bt],
+        ]
+    )
     GCA = G @ C @ A
     Ca = np.block([[I, I], [GCA, GCA + F], [I, I]])
     return Aa, Ba, Ca, A_c
@@ -45,7 +50,7 @@ def gamma_a(plant, G, A_delta=None):
     B1, B2 = plant.B1, plant.B2
     grid = np.linspace(0.0, 1.0, GAMMA_A_GRID)
     ws = np.stack(np.meshgrid(*([grid] * m), indexing="ij"), axis=-1).reshape(-1, m)
-    M = np.einsum("ki,ni,ji->nkj", B2, ws, B2)                   # B2 W B2ᵀ for every W
+    M = np.einsum("ki,ni,ji->nkj", B2, ws, B2)  # B2 W B2ᵀ for every W
     ok = np.linalg.det(M) > DET_MIN
     ws, M = ws[ok], M[ok]
     psi = np.einsum("ki,ni,ji->nkj", B1, ws, B2) @ np.linalg.inv(M)
@@ -58,10 +63,16 @@ def gamma_a(plant, G, A_delta=None):
     n_phi = np.sqrt(np.clip(np.linalg.eigvalsh(PtP)[:, -1], 0.0, None))
     n_pg = np.sqrt(np.clip(np.linalg.eigvals(PtP @ (GCAd @ GCAd.T)).real.max(axis=1), 0.0, None))
     values = np.maximum(np.maximum(n_phi, n_pg), n_ad)
-    k = int(np.lexsort((n_phi, values))[-1])        # ties (A_delta block dominating): the largest Phi
-    return {"value": float(values[k]), "w": ws[k].tolist(), "norm_A_delta": n_ad,
-            "max_norm_Phi": float(n_phi.max()), "w_max_Phi": ws[int(np.argmax(n_phi))].tolist(),
-            "max_norm_Phi_GC_A_delta": float(n_pg.max()), "grid_points": int(ok.sum())}
+    k = int(np.lexsort((n_phi, values))[-1])  # ties (A_delta block dominating): the largest Phi
+    return {
+        "value": float(values[k]),
+        "w": ws[k].tolist(),
+        "norm_A_delta": n_ad,
+        "max_norm_Phi": float(n_phi.max()),
+        "w_max_Phi": ws[int(np.argmax(n_phi))].tolist(),
+        "max_norm_Phi_GC_A_delta": float(n_pg.max()),
+        "grid_points": int(ok.sum()),
+    }
 
 
 def gamma_2(plant, obs, G, F):
@@ -78,11 +89,15 @@ def adaptive_gains(plant, obs, G, lambda_0, eta, mu_fraction=0.9, delta_a_factor
     ``delta_a > ||A_delta||``). ``m0 = mu_0 / (2 p1)`` and ``m1 = (1 - mu_0) / (2 sqrt(p1))`` (53).
     """
     A0, n = obs.A0, obs.A0.shape[0]
-    P0 = sla.solve_continuous_lyapunov(A0.T, -np.eye(n))       # A0ᵀ P0 + P0 A0 = -I
+    P0 = sla.solve_continuous_lyapunov(A0.T, -np.eye(n))  # A0ᵀ P0 + P0 A0 = -I
     P0 = 0.5 * (P0 + P0.T)
     eig = np.linalg.eigvalsh(P0)
     p1 = float(eig[-1])
-    coupling = 2.0 * float(np.linalg.norm(P0, 2)) * float(np.linalg.norm((np.eye(n) - obs.H @ plant.C) @ plant.A_delta, 2))
+    coupling = (
+        2.0
+        * float(np.linalg.norm(P0, 2))
+        * float(np.linalg.norm((np.eye(n) - obs.H @ plant.C) @ plant.A_delta, 2))
+    )
     mu_max = 1.0 - coupling
     holds = bool(mu_max > 0.0)
     mu_0 = mu_fraction * mu_max if holds else float("nan")
@@ -107,5 +122,8 @@ def lambda_0_single_failure(plant):
     """A ``lambda_0`` for the fault set D of Proposition 2 that admits the total failure of any one
     surface: halfway between ``max_i lambda_max(B2 K_i B2ᵀ)`` (``K_i`` = surface i failed) and 1."""
     m = plant.B.shape[1]
-    worst = max(float(np.linalg.eigvalsh(plant.B2 @ np.diag(np.eye(m)[i]) @ plant.B2.T).max()) for i in range(m))
+    worst = max(
+        float(np.linalg.eigvalsh(plant.B2 @ np.diag(np.eye(m)[i]) @ plant.B2.T).max())
+        for i in range(m)
+    )
     return 0.5 * (worst + 1.0), worst

@@ -44,7 +44,7 @@ def canonical_N(B, EC):
     free: ``X12 = P2^-1 = I_m``; only ``X11 = P1^-1`` is a decision variable.
     """
     n, m = B.shape
-    N1 = sla.null_space(B.T).T          # (n - m) x n, N1 @ B = 0
+    N1 = sla.null_space(B.T).T  # (n - m) x n, N1 @ B = 0
     if N1.shape[0] != n - m:
         raise ValueError("B does not have full column rank")
     return np.vstack([N1, EC])
@@ -72,7 +72,7 @@ class Observer:
     A0: np.ndarray
     L2: np.ndarray
     L: np.ndarray
-    zeros: np.ndarray          # invariant zeros of (A_h, B, E C)
+    zeros: np.ndarray  # invariant zeros of (A_h, B, E C)
 
 
 def build_observer(A, B, C, E, beta):
@@ -83,5 +83,14 @@ def build_observer(A, B, C, E, beta):
     L1 = beta * B @ E
     A0 = A_h - L1 @ C
     L2 = A0 @ H
-    return Observer(H=H, A_h=A_h, E=E, beta=float(beta), L1=L1, A0=A0, L2=L2, L=L1 + L2,
-                    zeros=invariant_zeros(A_h, B, E @ C))
+    return Observer(
+        H=H,
+        A_h=A_h,
+        E=E,
+        beta=float(beta),
+        L1=L1,
+        A0=A0,
+        L2=L2,
+        L=L1 + L2,
+        zeros=invariant_zeros(A_h, B, E @ C),
+    )

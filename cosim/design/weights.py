@@ -20,19 +20,23 @@ from cosim.infra.errors import InputError
 WEIGHT_NAMES = ("w_elevator", "w_stabilizer")
 
 #: Why the paper's printed gains are refused with a weighted allocation.
-PAPER_REFUSAL = ("the paper's printed F was designed for the unweighted allocation (W = I); a weighted "
-                 "allocation changes B_v and the design coordinates, so the printed F is not a design for it: "
-                 "use gains = \"synthesized\"")
+PAPER_REFUSAL = (
+    "the paper's printed F was designed for the unweighted allocation (W = I); a weighted "
+    "allocation changes B_v and the design coordinates, so the printed F is not a design for it: "
+    'use gains = "synthesized"'
+)
 
 
-def normalise_allocation_weights(weights, gains=None, source="allocation_weights", key="", error=InputError):
+def normalise_allocation_weights(
+    weights, gains=None, source="allocation_weights", key="", error=InputError
+):
     """Check allocation weights and return their canonical, hashable form.
 
     Parameters
     ----------
     weights : sequence of two numbers, or None
-        ``[w_elevator, w_stabilizer]``, each finite and > 0 (dimensionless; only their ratio moves the
-        allocation, but both are kept as given). None means ``W = I``.
+        ``[w_elevator, w_stabilizer]``, each finite and > 0 (dimensionless; only their ratio moves
+        the allocation, but both are kept as given). None means ``W = I``.
     gains : {"paper", "synthesized"}, optional
         When given, the combination is checked too: ``"paper"`` with ``W != I`` is refused
         (:data:`PAPER_REFUSAL`).
@@ -49,12 +53,22 @@ def normalise_allocation_weights(weights, gains=None, source="allocation_weights
     Raises
     ------
     error
-        A weight that is not a number, not finite or not > 0, the wrong count, or paper gains with ``W != I``.
+        A weight that is not a number, not finite or not > 0, the wrong count, or paper gains with
+        ``W != I``.
     """
     if weights is None:
         return None
-    if isinstance(weights, (str, bytes)) or not hasattr(weights, "__len__") or len(weights) != len(WEIGHT_NAMES):
-        raise error(source, key, f"must be a list of {len(WEIGHT_NAMES)} numbers [{', '.join(WEIGHT_NAMES)}], got {weights!r}")
+    if (
+        isinstance(weights, (str, bytes))
+        or not hasattr(weights, "__len__")
+        or len(weights) != len(WEIGHT_NAMES)
+    ):
+        raise error(
+            source,
+            key,
+            f"must be a list of {len(WEIGHT_NAMES)} numbers [{', '.join(WEIGHT_NAMES)}], got "
+            f"{weights!r}",
+        )
     out = []
     for name, w in zip(WEIGHT_NAMES, weights):
         if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)):
@@ -71,8 +85,10 @@ def normalise_allocation_weights(weights, gains=None, source="allocation_weights
 
 
 #: Why the paper's printed gains are refused with a gain bound.
-GAIN_BOUND_REFUSAL = ("needs gains = \"synthesized\": the bound is a constraint of the LMI synthesis, and the "
-                      "paper's printed F is not synthesized")
+GAIN_BOUND_REFUSAL = (
+    'needs gains = "synthesized": the bound is a constraint of the LMI synthesis, and the '
+    "paper's printed F is not synthesized"
+)
 
 
 def normalise_gain_bound(bound, gains=None, source="gain_bound", key="", error=InputError):
@@ -146,8 +162,10 @@ def allocation_split(design):
     T_u = np.asarray(design["coordinates"]["T_u"], dtype=float)
     u = T_u @ B2.T
     names = list(design["input_names"])
-    out = {"u_per_v": {name: u[i].tolist() for i, name in enumerate(names)},
-           "allocation_weights": list(design.get("allocation_weights") or [1.0] * len(names))}
+    out = {
+        "u_per_v": {name: u[i].tolist() for i, name in enumerate(names)},
+        "allocation_weights": list(design.get("allocation_weights") or [1.0] * len(names)),
+    }
     if u.shape[1] == 1:
         norm = float(np.linalg.norm(u[:, 0]))
         out["fraction"] = {name: abs(float(u[i, 0])) / norm for i, name in enumerate(names)}
