@@ -1,10 +1,11 @@
 """Were the flown faults inside the set the design covers?
 
-The seed paper models actuator faults by an effectiveness matrix K = diag(k_1..k_m), k_i = 0 healthy and
-k_i = 1 total failure (paper, eq. (1)), and Proposition 2 guarantees the sliding motion for faults in
-D = {K : lambda_max(B2 K B2^T) < lambda_0 < 1}. Closed-loop stability under airframe damage rests on the
-small-gain condition gamma_2 * gamma_a < 1 (eq. (34)), with gamma_a computed for the paper's 10 %
-aerodynamic change A^delta (Section 4). This module maps a scenario's faults onto K and evaluates both.
+The seed paper models actuator faults by an effectiveness matrix K = diag(k_1..k_m), k_i = 0 healthy
+and k_i = 1 total failure (paper, eq. (1)), and Proposition 2 guarantees the sliding motion for
+faults in D = {K : lambda_max(B2 K B2^T) < lambda_0 < 1}. Closed-loop stability under airframe
+damage rests on the small-gain condition gamma_2 * gamma_a < 1 (eq. (34)), with gamma_a computed for
+the paper's 10 % aerodynamic change A^delta (Section 4). This module maps a scenario's faults onto K
+and evaluates both.
 """
 
 import numpy as np
@@ -12,7 +13,8 @@ import numpy as np
 #: Input order of the design's B and B2 (contract: u_phys = [elevator_rad, stabilizer_rad]).
 SURFACE_INDEX = {"elevator": 0, "stabilizer": 1}
 
-#: The airframe damage the design's gamma_a was computed for: the paper's 10 % change (Section 4, A^delta).
+#: The airframe damage the design's gamma_a was computed for: the paper's 10 % change (Section 4,
+# A^delta).
 DESIGN_DAMAGE_FRACTION = 0.10
 
 
@@ -25,10 +27,15 @@ def fault_k(fault):
     kind = _get(fault, "kind")
     if kind == "loss_of_effectiveness":
         effectiveness = float(_get(fault, "effectiveness"))
-        return 1.0 - effectiveness, f"effectiveness {effectiveness:g} -> k = {1.0 - effectiveness:.3g}"
+        return (
+            1.0 - effectiveness,
+            f"effectiveness {effectiveness:g} -> k = {1.0 - effectiveness:.3g}",
+        )
     if kind in ("jam", "runaway", "hardover"):
-        return 1.0, (f"{kind}: the surface no longer follows its command -> k = 1; its stuck or moving "
-                     "offset is an additive disturbance outside the paper's multiplicative model")
+        return 1.0, (
+            f"{kind}: the surface no longer follows its command -> k = 1; its stuck or moving "
+            "offset is an additive disturbance outside the paper's multiplicative model"
+        )
     return None, f"{kind}: not an actuator effectiveness fault"
 
 
@@ -38,7 +45,8 @@ def fault_coverage(design, faults):
     Parameters
     ----------
     design : dict
-        Design artifact (``B2``, ``adaptive.lambda_0``, ``gamma_a``, ``gamma_2``, ``small_gain_product``).
+        Design artifact (``B2``, ``adaptive.lambda_0``, ``gamma_a``, ``gamma_2``,
+        ``small_gain_product``).
     faults : sequence
         Fault specs (``FaultSpec`` or dicts with ``kind``, ``surface``, ``effectiveness``,
         ``damage_fraction``). All are taken as acting together (the worst case of the run).
@@ -46,8 +54,8 @@ def fault_coverage(design, faults):
     Returns
     -------
     dict
-        ``k`` per surface, ``lambda_max`` of B2 K B2^T, ``lambda_0``, ``inside_D`` (None when the design
-        gives no lambda_0), robustness figures, ``damage`` check and ``notes``.
+        ``k`` per surface, ``lambda_max`` of B2 K B2^T, ``lambda_0``, ``inside_D`` (None when the
+        design gives no lambda_0), robustness figures, ``damage`` check and ``notes``.
     """
     b2 = np.atleast_2d(np.asarray(design["B2"], dtype=float))
     k = np.zeros(b2.shape[1])
@@ -56,8 +64,11 @@ def fault_coverage(design, faults):
         kind = _get(fault, "kind")
         if kind == "airframe_damage":
             fraction = float(_get(fault, "damage_fraction"))
-            damage = {"flown_fraction": fraction, "design_fraction": DESIGN_DAMAGE_FRACTION,
-                      "inside": fraction <= DESIGN_DAMAGE_FRACTION + 1e-12}
+            damage = {
+                "flown_fraction": fraction,
+                "design_fraction": DESIGN_DAMAGE_FRACTION,
+                "inside": fraction <= DESIGN_DAMAGE_FRACTION + 1e-12,
+            }
             continue
         value, note = fault_k(fault)
         notes.append(f"{_get(fault, 'surface')}: {note}")
@@ -85,7 +96,8 @@ def fault_coverage(design, faults):
 
 
 def find_design(manifest):
-    """The design artifact dict inside a run manifest (the first nested dict holding ``gamma_a``)."""
+    """The design artifact dict inside a run manifest (the first nested dict holding
+    ``gamma_a``)."""
     if isinstance(manifest, dict):
         if "gamma_a" in manifest and "B2" in manifest:
             return manifest

@@ -17,7 +17,7 @@ from cosim import PROJECT_ROOT
 from cosim.infra.errors import DesignModelError
 
 STATE_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad")
-INPUT_NAMES = ("elevator_rad", "stabilizer_rad", "epr")
+POSITION_NAMES = ("elevator_rad", "stabilizer_rad", "epr")
 
 #: Step sizes: about 1 % of each variable's excursions in a 3 deg flight-path manoeuvre; the
 #: derivatives are smooth there (the nearest table breakpoint is 5 deg away in alpha).
@@ -31,11 +31,11 @@ CONSISTENCY_ATOL = 1e-5
 CONSISTENCY_RTOL = 1e-4
 
 #: Issue 3's calibration tolerances.
-ENTRY_RTOL = 0.10          # 10 % of the paper's entry ...
-ENTRY_ATOL = 0.02          # ... or 0.02 absolute where |paper entry| < SMALL_ENTRY
+ENTRY_RTOL = 0.10  # 10 % of the paper's entry ...
+ENTRY_ATOL = 0.02  # ... or 0.02 absolute where |paper entry| < SMALL_ENTRY
 SMALL_ENTRY = 0.2
-WN_RTOL = 0.05             # natural frequencies within 5 %
-ZETA_ATOL = 0.03           # damping ratios within 0.03
+WN_RTOL = 0.05  # natural frequencies within 5 %
+ZETA_ATOL = 0.03  # damping ratios within 0.03
 THRUST_FRACTION_ATOL = 0.03  # 3 points of the paper's 25.6 %
 
 
@@ -55,8 +55,10 @@ class Linearization:
     @property
     def step_discrepancy(self):
         """Largest |entry(h) - entry(h/2)| / (ATOL + RTOL |entry|); <= 1 means consistent."""
+
         def worst(M, M2):
             return float(np.max(np.abs(M - M2) / (CONSISTENCY_ATOL + CONSISTENCY_RTOL * np.abs(M))))
+
         return max(worst(self.A, self.A_half), worst(self.B, self.B_half))
 
     @property
@@ -79,7 +81,10 @@ def _jacobians(plant, x0, u0, hx, hu):
         fp, up = plant.state_derivatives(x0, u0 + du)
         fm, um = plant.state_derivatives(x0, u0 - du)
         if not np.allclose(up - um, 2.0 * du, rtol=1e-9, atol=1e-12):
-            raise RuntimeError(f"input {INPUT_NAMES[j]}: JSBSim used positions {up}, {um}, not the commanded ones")
+            raise RuntimeError(
+                f"input {POSITION_NAMES[j]}: JSBSim used positions {up}, {um}, not the commanded "
+                "ones"
+            )
         B[:, j] = (fp - fm) / (2.0 * hu[j])
     return A, B
 
@@ -98,11 +103,14 @@ def linearize_plant(plant, state_steps=STATE_STEPS, input_steps=INPUT_STEPS):
     hu = np.asarray(input_steps, dtype=float)
     A, B = _jacobians(plant, x0, u0, hx, hu)
     A2, B2 = _jacobians(plant, x0, u0, hx / 2.0, hu / 2.0)
-    return Linearization(A=A, B=B, A_half=A2, B_half=B2, x0=x0, u0=u0, state_steps=hx, input_steps=hu)
+    return Linearization(
+        A=A, B=B, A_half=A2, B_half=B2, x0=x0, u0=u0, state_steps=hx, input_steps=hu
+    )
 
 
 def modes(A):
-    """Short-period and phugoid modes of a longitudinal A: {"short_period"|"phugoid": {"wn_rad_s", "zeta"}}.
+    """Short-period and phugoid modes of a longitudinal A: {"short_period"|"phugoid": {"wn_rad_s",
+    "zeta"}}.
 
     The two complex pairs are told apart by frequency (the short period is the faster). A mode that
     has split into two real roots is reported with zeta >= 1 from the product and sum of its roots.
@@ -148,12 +156,15 @@ def paper_model(path=None):
     except (KeyError, ValueError, tomllib.TOMLDecodeError) as exc:
         raise DesignModelError(path, "plant", f"cannot read A_p, B_p: {exc}") from None
     if A.shape != (4, 4) or B.shape != (4, 3):
-        raise DesignModelError(path, "plant", f"A_p must be 4x4 and B_p 4x3, got {A.shape}, {B.shape}")
+        raise DesignModelError(
+            path, "plant", f"A_p must be 4x4 and B_p 4x3, got {A.shape}, {B.shape}"
+        )
     return A, B, point
 
 
 def entry_ok(value, paper):
-    """Issue 3's entry tolerance: 10 % of the paper's entry, or 0.02 absolute where it is below 0.2."""
+    """Issue 3's entry tolerance: 10 % of the paper's entry, or 0.02 absolute where it is below
+    0.2."""
     if abs(paper) < SMALL_ENTRY:
         return abs(value - paper) <= ENTRY_ATOL
     return abs(value - paper) <= ENTRY_RTOL * abs(paper)
@@ -162,24 +173,52 @@ def entry_ok(value, paper):
 def compare(lin, trim, paper_A, paper_B, paper_thrust_fraction):
     """Entry-by-entry and mode-by-mode verdicts against the paper's model."""
     entries = []
-    for name, M, P, cols in (("A", lin.A, paper_A, STATE_NAMES), ("B", lin.B, paper_B, INPUT_NAMES)):
+    for name, M, P, cols in (
+        ("A", lin.A, paper_A, STATE_NAMES),
+        ("B", lin.B, paper_B, POSITION_NAMES),
+    ):
         for i, row in enumerate(STATE_NAMES):
             for j, col in enumerate(cols):
                 value, ref = float(M[i, j]), float(P[i, j])
                 rule = "abs 0.02" if abs(ref) < SMALL_ENTRY else "rel 10%"
-                entries.append({"matrix": name, "row": row, "col": col, "value": value, "paper": ref,
-                                "rule": rule, "ok": entry_ok(value, ref)})
+                entries.append(
+                    {
+                        "matrix": name,
+                        "row": row,
+                        "col": col,
+                        "value": value,
+                        "paper": ref,
+                        "rule": rule,
+                        "ok": entry_ok(value, ref),
+                    }
+                )
     ours, theirs = modes(lin.A), modes(paper_A)
     mode_rows = []
     for mode in ("short_period", "phugoid"):
         wn, wn_p = ours[mode]["wn_rad_s"], theirs[mode]["wn_rad_s"]
         z, z_p = ours[mode]["zeta"], theirs[mode]["zeta"]
-        mode_rows.append({"mode": mode, "wn_rad_s": wn, "paper_wn_rad_s": wn_p,
-                          "wn_ok": abs(wn - wn_p) <= WN_RTOL * wn_p,
-                          "zeta": z, "paper_zeta": z_p, "zeta_ok": abs(z - z_p) <= ZETA_ATOL})
+        mode_rows.append(
+            {
+                "mode": mode,
+                "wn_rad_s": wn,
+                "paper_wn_rad_s": wn_p,
+                "wn_ok": abs(wn - wn_p) <= WN_RTOL * wn_p,
+                "zeta": z,
+                "paper_zeta": z_p,
+                "zeta_ok": abs(z - z_p) <= ZETA_ATOL,
+            }
+        )
     thrust_ok = abs(trim.thrust_fraction - paper_thrust_fraction) <= THRUST_FRACTION_ATOL
-    passed = (all(e["ok"] for e in entries) and all(m["wn_ok"] and m["zeta_ok"] for m in mode_rows)
-              and thrust_ok)
-    return {"entries": entries, "modes": mode_rows, "thrust_fraction_ok": thrust_ok,
-            "step_consistent": lin.consistent, "step_discrepancy": lin.step_discrepancy,
-            "passed": passed and lin.consistent}
+    passed = (
+        all(e["ok"] for e in entries)
+        and all(m["wn_ok"] and m["zeta_ok"] for m in mode_rows)
+        and thrust_ok
+    )
+    return {
+        "entries": entries,
+        "modes": mode_rows,
+        "thrust_fraction_ok": thrust_ok,
+        "step_consistent": lin.consistent,
+        "step_discrepancy": lin.step_discrepancy,
+        "passed": passed and lin.consistent,
+    }

@@ -1,4 +1,5 @@
-"""Sustained oscillations in a sampled signal: amplitude, frequency and growth, measured over windows.
+"""Sustained oscillations in a sampled signal: amplitude, frequency and growth, measured over
+windows.
 
 Pure functions of numpy arrays; nothing here knows about runs, surfaces or units (the caller passes
 a signal in its own unit and gets amplitudes back in that unit).
@@ -9,11 +10,12 @@ The measure looks at the *end* of a signal, over windows of the last ``WINDOW_LA
 1. the window is detrended (a straight line removed: a drifting trim is not an oscillation);
 2. the dominant frequency ``f0`` is the highest bin of a Hann-windowed periodogram in the band
    from ``n_cycles / window`` (so ``n_cycles`` cycles fit in the window) to the Nyquist rate;
-3. the extrema of the detrended window are found (``scipy.signal.find_peaks``) at least ~0.6 of a
-   half period of ``f0`` apart and with a prominence of at least the amplitude ``f0`` has in the
-   periodogram times ``PROMINENCE_FRACTION`` (so jitter riding on a larger swing is not an extremum), and never below
-   ``min_amplitude`` (so round-off is not an oscillation); consecutive maxima or minima keep the
-   more extreme;
+3. the extrema of the detrended window are found (:func:`cosim.analysis.spectral.find_peaks`,
+   SciPy's ``find_peaks`` rule without importing ``scipy.signal``) at least ~0.6 of a half period of
+   ``f0`` apart and with a prominence of at least the amplitude ``f0`` has in the
+   periodogram times ``PROMINENCE_FRACTION`` (so jitter riding on a larger swing is not an
+   extremum), and never below ``min_amplitude`` (so round-off is not an oscillation); consecutive
+   maxima or minima keep the more extreme;
 4. the last ``n_cycles`` cycles (``2 n_cycles`` half swings between alternating extrema) are a
    *sustained oscillation* when they reach the end of the window (the last extremum within two
    half periods of it), their half periods agree within ``PERIOD_TOLERANCE`` of their median, and
@@ -25,10 +27,11 @@ than ``2 n_cycles`` swings above the floor, or swings that shrink by more than t
 manoeuvres commanded at irregular times do not have a consistent period.
 
 Of the windows in which a sustained oscillation is found, the one with the largest amplitude is
-reported. The lowest frequency that can be seen is about ``n_cycles + 1`` cycles over the length of the
-signal (``2 n_cycles + 1`` extrema must fit, the last with a descent after it: 0.02 Hz, the phugoid
-band, needs ~250 s of flight; a 60 s flight sees 0.08 Hz and faster); the highest is the Nyquist rate
-(an oscillation at half the sampling rate alternates sample by sample and is still found).
+reported. The lowest frequency that can be seen is about ``n_cycles + 1`` cycles over the length of
+the signal (``2 n_cycles + 1`` extrema must fit, the last with a descent after it: 0.02 Hz, the
+phugoid band, needs ~250 s of flight; a 60 s flight sees 0.08 Hz and faster); the highest is the
+Nyquist rate (an oscillation at half the sampling rate alternates sample by sample and is still
+found).
 """
 
 from __future__ import annotations
@@ -36,7 +39,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+
+from cosim.analysis.spectral import detrend_linear, find_peaks, hann_periodogram
 
 #: Cycles a sustained oscillation must show, consistent in period and swing. Four: a damped
 #: transient with ζ ≥ 0.1 cannot keep its swing within SWING_RATIO_MIN over them (see above), and a
@@ -80,9 +84,10 @@ class Oscillation:
 
 
 def _alternating_extrema(y, distance, prominence):
-    """Indices of alternating maxima and minima of ``y`` (consecutive same-kind: the more extreme)."""
-    hi, _ = signal.find_peaks(y, distance=distance, prominence=prominence)
-    lo, _ = signal.find_peaks(-y, distance=distance, prominence=prominence)
+    """Indices of alternating maxima and minima of ``y`` (consecutive same-kind: the more
+    extreme)."""
+    hi = find_peaks(y, distance, prominence)
+    lo = find_peaks(-y, distance, prominence)
     idx = np.concatenate([hi, lo])
     kind = np.concatenate([np.ones(hi.size), -np.ones(lo.size)])
     order = np.argsort(idx, kind="stable")
@@ -99,7 +104,7 @@ def _alternating_extrema(y, distance, prominence):
 
 def _dominant(y, rate_hz, f_low_hz):
     """(frequency, amplitude) of the largest periodogram bin at or above ``f_low_hz``."""
-    f, p = signal.periodogram(y, fs=rate_hz, window="hann", detrend=False, scaling="spectrum")
+    f, p = hann_periodogram(y, rate_hz)
     band = f >= f_low_hz
     if not band.any():
         return None, 0.0
@@ -127,31 +132,40 @@ def window_oscillation(x, rate_hz, min_amplitude, n_cycles=N_CYCLES):
     -------
     Oscillation or None
     """
-    y = signal.detrend(np.asarray(x, dtype=float), type="linear")
+    y = detrend_linear(x)
     span_s = y.size / rate_hz
     f0, a0 = _dominant(y, rate_hz, n_cycles / span_s)
     if f0 is None or f0 <= 0.0:
         return None
     half = rate_hz / (2.0 * f0)
-    ext = _alternating_extrema(y, max(1.0, PEAK_DISTANCE_FRACTION * half), max(2.0 * min_amplitude, PROMINENCE_FRACTION * a0))
+    ext = _alternating_extrema(
+        y,
+        max(1.0, PEAK_DISTANCE_FRACTION * half),
+        max(2.0 * min_amplitude, PROMINENCE_FRACTION * a0),
+    )
     if ext.size < 2 * n_cycles + 1:
         return None
-    ext = ext[-(2 * n_cycles + 1):]
+    ext = ext[-(2 * n_cycles + 1) :]
     # Full periods (maximum to maximum, minimum to minimum): a limit cycle between rate-limited
     # stops may rise and fall at different speeds, so its half periods differ.
     periods = (ext[2:] - ext[:-2]) / rate_hz
     swings = np.abs(np.diff(y[ext]))
     period = float(np.median(periods))
     if (y.size - 1 - ext[-1]) / rate_hz > period:
-        return None          # it has stopped before the end of the window
+        return None  # it has stopped before the end of the window
     if np.max(np.abs(periods - period)) > PERIOD_TOLERANCE * period:
         return None
     if swings.min() < SWING_RATIO_MIN * swings.max() or np.median(swings) < 2.0 * min_amplitude:
         return None
-    cycle_index = np.arange(swings.size) / 2.0          # a half swing is half a cycle
+    cycle_index = np.arange(swings.size) / 2.0  # a half swing is half a cycle
     slope = np.polyfit(cycle_index, np.log(swings), 1)[0]
-    return Oscillation(amplitude=float(np.median(swings) / 2.0), freq_hz=1.0 / period,
-                       growth=float(np.expm1(slope)), window_s=float(span_s), cycles=n_cycles)
+    return Oscillation(
+        amplitude=float(np.median(swings) / 2.0),
+        freq_hz=1.0 / period,
+        growth=float(np.expm1(slope)),
+        window_s=float(span_s),
+        cycles=n_cycles,
+    )
 
 
 def sustained_oscillation(x, rate_hz, min_amplitude, n_cycles=N_CYCLES, windows_s=WINDOW_LADDER_S):
@@ -186,13 +200,13 @@ def sustained_oscillation(x, rate_hz, min_amplitude, n_cycles=N_CYCLES, windows_
         x = x[: last[-1] + 1]
         bad = np.nonzero(~np.isfinite(x))[0]
         if bad.size:
-            x = x[bad[-1] + 1:]
+            x = x[bad[-1] + 1 :]
     total_s = x.size / rate_hz
     lengths = sorted({w for w in windows_s if w < total_s} | {total_s})
     best = None
     for w in lengths:
         n = int(round(w * rate_hz))
-        if n < 4 * n_cycles + 2:       # fewer than two samples per half swing
+        if n < 4 * n_cycles + 2:  # fewer than two samples per half swing
             continue
         found = window_oscillation(x[-n:], rate_hz, min_amplitude, n_cycles)
         if found is not None and (best is None or found.amplitude > best.amplitude):

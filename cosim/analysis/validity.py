@@ -2,10 +2,11 @@
 
 A run's table holds the airframe's response (``plant.*``) and the lock-step linear prediction
 (``linear.*``): the paper's linear model driven by the same surface positions and EPR from the same
-start, so the gap between them is model error and nonlinearity alone. This module finds when that gap
-first leaves a stated tolerance band, by how much, and the flight condition then; and, over a sweep of
-FPA-step amplitudes or fault magnitudes, the amplitude at which the prediction error exceeds a stated
-bound (the validity envelope). Flying that sweep is orchestration: :mod:`cosim.runs.sweep`.
+start, so the gap between them is model error and nonlinearity alone. This module finds when that
+gap first leaves a stated tolerance band, by how much, and the flight condition then; and, over a
+sweep of FPA-step amplitudes or fault magnitudes, the amplitude at which the prediction error
+exceeds a stated bound (the validity envelope). Flying that sweep is orchestration:
+:mod:`cosim.runs.sweep`.
 
 Every function here is a pure function of tables and numbers.
 """
@@ -18,7 +19,8 @@ from cosim.analysis.metrics import POSITION_SATURATION_TOL_RAD, RATE_SATURATION_
 from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG
 from cosim.plants.interface import SURFACES
 
-#: Signals compared, as (airframe column, lock-step linear column, unit label for degrees-scaled output).
+#: Signals compared, as (airframe column, lock-step linear column, unit label for degrees-scaled
+# output).
 SIGNALS = {
     "fpa": ("plant.fpa_rad", "linear.fpa_rad"),
     "q": ("plant.q_rad_s", "linear.q_rad_s"),
@@ -26,10 +28,12 @@ SIGNALS = {
     "alpha": ("plant.alpha_rad", "linear.alpha_rad"),
 }
 
-#: The stated tolerance bands (column units) inside which the linear model "describes the aeroplane".
-#: FPA: 10 % of the paper's 3 deg command step (Section 4.1), i.e. 0.3 deg; alpha the same 0.3 deg (the
-#: FPA and alpha errors are of one size in a short-period response); q: 0.5 deg/s, about a tenth of the
-#: peak pitch rate of a prefiltered 3 deg step; airspeed: 1 m/s, about 1 % of the 92.6 m/s design speed.
+#: The stated tolerance bands (column units) inside which the linear model "describes the
+# aeroplane". : FPA: 10 % of the paper's 3 deg command step (Section 4.1), i.e. 0.3 deg; alpha the
+# same 0.3 deg (the : FPA and alpha errors are of one size in a short-period response); q: 0.5
+# deg/s,
+# about a tenth of the : peak pitch rate of a prefiltered 3 deg step; airspeed: 1 m/s, about 1 % of
+# the 92.6 m/s design speed.
 DEFAULT_BANDS = {
     "fpa": 0.3 * RAD_PER_DEG,
     "q": 0.5 * RAD_PER_DEG,
@@ -37,11 +41,13 @@ DEFAULT_BANDS = {
     "alpha": 0.3 * RAD_PER_DEG,
 }
 
-#: Default bound for the sweep's envelope: the maximum FPA prediction error, in degrees (same 10 % of 3 deg).
+#: Default bound for the sweep's envelope: the maximum FPA prediction error, in degrees (same 10 %
+# of 3 deg).
 DEFAULT_BOUND_DEG = 0.3
 
-#: Saturation is judged as the run's metrics judge it (one report cannot contradict itself): rate-saturated
-#: at RATE_SATURATION_FRACTION of the rate limit, position-saturated within POSITION_SATURATION_TOL_RAD of a stop.
+#: Saturation is judged as the run's metrics judge it (one report cannot contradict itself):
+# rate-saturated : at RATE_SATURATION_FRACTION of the rate limit, position-saturated within
+# POSITION_SATURATION_TOL_RAD of a stop.
 
 
 def _angle(signal):
@@ -83,14 +89,18 @@ def flight_condition(table, index, limits=None, window_s=1.0):
     Returns
     -------
     dict
-        ``time_s``, ``dV_mps``, ``dh_m``, ``dalpha_deg``, ``depr``, and per surface ``position_deg``,
-        ``rate_deg_s``, ``rate_saturated``, ``position_saturated`` (at the moment) and the same two
-        ``..._in_window``.
+        ``time_s``, ``dV_mps``, ``dh_m``, ``dalpha_deg``, ``depr``, and per surface
+        ``position_deg``, ``rate_deg_s``, ``rate_saturated``, ``position_saturated`` (at the moment)
+        and the same two ``..._in_window``.
     """
     t = table["time_s"].to_numpy(dtype=float)
     cond = {"time_s": float(t[index])}
-    for key, column, scale in (("dV_mps", "plant.vtas_mps", 1.0), ("dh_m", "plant.altitude_m", 1.0),
-                               ("dalpha_deg", "plant.alpha_rad", DEG_PER_RAD), ("depr", "plant.epr", 1.0)):
+    for key, column, scale in (
+        ("dV_mps", "plant.vtas_mps", 1.0),
+        ("dh_m", "plant.altitude_m", 1.0),
+        ("dalpha_deg", "plant.alpha_rad", DEG_PER_RAD),
+        ("depr", "plant.epr", 1.0),
+    ):
         if column in table:
             values = table[column].to_numpy(dtype=float)
             cond[key] = float((values[index] - values[0]) * scale)
@@ -101,19 +111,31 @@ def flight_condition(table, index, limits=None, window_s=1.0):
             continue
         pos = table[column].to_numpy(dtype=float)
         rate = surface_rates(table, surface)
-        info = {"position_deg": float(pos[index] * DEG_PER_RAD), "rate_deg_s": float(rate[index] * DEG_PER_RAD),
-                "rate_saturated": None, "position_saturated": None,
-                "rate_saturated_in_window": None, "position_saturated_in_window": None}
+        info = {
+            "position_deg": float(pos[index] * DEG_PER_RAD),
+            "rate_deg_s": float(rate[index] * DEG_PER_RAD),
+            "rate_saturated": None,
+            "position_saturated": None,
+            "rate_saturated_in_window": None,
+            "position_saturated_in_window": None,
+        }
         lim = (limits or {}).get(surface)
         if lim is not None:
             get = (lambda k: lim[k]) if isinstance(lim, dict) else (lambda k: getattr(lim, k))
-            lo, hi, rate_limit = float(get("min_rad")), float(get("max_rad")), float(get("rate_limit_rad_s"))
+            lo, hi, rate_limit = (
+                float(get("min_rad")),
+                float(get("max_rad")),
+                float(get("rate_limit_rad_s")),
+            )
             margin = POSITION_SATURATION_TOL_RAD
             at_rate = np.abs(rate) >= RATE_SATURATION_FRACTION * rate_limit
             at_stop = (pos <= lo + margin) | (pos >= hi - margin)
-            info.update(rate_saturated=bool(at_rate[index]), position_saturated=bool(at_stop[index]),
-                        rate_saturated_in_window=bool(at_rate[window].any()),
-                        position_saturated_in_window=bool(at_stop[window].any()))
+            info.update(
+                rate_saturated=bool(at_rate[index]),
+                position_saturated=bool(at_stop[index]),
+                rate_saturated_in_window=bool(at_rate[window].any()),
+                position_saturated_in_window=bool(at_stop[window].any()),
+            )
         cond[surface] = info
     return cond
 
@@ -121,9 +143,10 @@ def flight_condition(table, index, limits=None, window_s=1.0):
 def signal_departure(table, signal, band):
     """Where one signal first leaves the band around its lock-step linear prediction.
 
-    Returns None when the table does not record the signal's pair, else ``{signal, band, first_exit_index,
-    first_exit_time_s, error_at_exit, max_abs_error, time_of_max_s, rms_error}`` (column units; exit fields
-    None when it never leaves). A non-finite airframe value counts as outside the band.
+    Returns None when the table does not record the signal's pair, else ``{signal, band,
+    first_exit_index, first_exit_time_s, error_at_exit, max_abs_error, time_of_max_s, rms_error}``
+    (column units; exit fields None when it never leaves). A non-finite airframe value counts as
+    outside the band.
     """
     plant_col, linear_col = SIGNALS[signal]
     if plant_col not in table or linear_col not in table:
@@ -135,7 +158,8 @@ def signal_departure(table, signal, band):
     first = int(np.argmax(outside)) if outside.any() else None
     i_max = int(np.nanargmax(np.abs(np.where(finite, err, np.nan)))) if finite.any() else None
     return {
-        "signal": signal, "band": float(band),
+        "signal": signal,
+        "band": float(band),
         "first_exit_index": first,
         "first_exit_time_s": None if first is None else float(t[first]),
         "error_at_exit": None if first is None else float(err[first]),
@@ -160,9 +184,10 @@ def departure(table, bands=None, limits=None):
     Returns
     -------
     dict
-        ``signals``: per recorded signal its departure (in report units: deg, deg/s, m/s), ``first``: the
-        earliest exit over all signals (signal, time, error) or None, and ``condition``: the flight
-        condition at that moment (None when the response never leaves its bands).
+        ``signals``: per recorded signal its departure (in report units: deg, deg/s, m/s),
+        ``first``: the earliest exit over all signals (signal, time, error) or None, and
+        ``condition``: the flight condition at that moment (None when the response never leaves its
+        bands).
     """
     bands = dict(DEFAULT_BANDS, **(bands or {}))
     signals, first = {}, None
@@ -170,14 +195,24 @@ def departure(table, bands=None, limits=None):
         dep = signal_departure(table, signal, bands[signal])
         if dep is None:
             continue
-        if dep["first_exit_index"] is not None and (first is None or dep["first_exit_index"] < first["first_exit_index"]):
+        if dep["first_exit_index"] is not None and (
+            first is None or dep["first_exit_index"] < first["first_exit_index"]
+        ):
             first = dep
         signals[signal] = _report_units(dep)
     if "fpa" not in signals:
-        raise KeyError("run table has no plant.fpa_rad / linear.fpa_rad pair: no lock-step prediction recorded")
-    condition = None if first is None else flight_condition(table, first["first_exit_index"], limits)
-    return {"signals": signals, "first": None if first is None else _report_units(first), "condition": condition,
-            "units": {"fpa": "deg", "q": "deg/s", "vtas": "m/s", "alpha": "deg"}}
+        raise KeyError(
+            "run table has no plant.fpa_rad / linear.fpa_rad pair: no lock-step prediction recorded"
+        )
+    condition = (
+        None if first is None else flight_condition(table, first["first_exit_index"], limits)
+    )
+    return {
+        "signals": signals,
+        "first": None if first is None else _report_units(first),
+        "condition": condition,
+        "units": {"fpa": "deg", "q": "deg/s", "vtas": "m/s", "alpha": "deg"},
+    }
 
 
 def _report_units(dep):
@@ -188,7 +223,8 @@ def _report_units(dep):
 
 
 def prediction_error_deg(table):
-    """Max and RMS of |plant.fpa - linear.fpa| over a run, degrees (NaN when the run produced none)."""
+    """Max and RMS of |plant.fpa - linear.fpa| over a run, degrees (NaN when the run produced
+    none)."""
     dep = signal_departure(table, "fpa", math.inf)
     if dep is None or dep["max_abs_error"] is None:
         return math.nan, math.nan
@@ -198,23 +234,29 @@ def prediction_error_deg(table):
 def validity_envelope(amplitudes, errors, bound):
     """The amplitude at which the prediction error first exceeds ``bound``.
 
-    ``amplitudes`` are taken in the order given, which is the order of increasing severity: FPA steps
-    0.5 -> 10 deg, a runaway target 1 -> 3 deg, an effectiveness 0.9 -> 0.3. Between the last point
-    inside the bound and the first outside, the crossing is interpolated linearly. A non-finite error
-    (a diverged run) counts as outside.
+    ``amplitudes`` are taken in the order given, which is the order of increasing severity: FPA
+    steps 0.5 -> 10 deg, a runaway target 1 -> 3 deg, an effectiveness 0.9 -> 0.3. Between the last
+    point inside the bound and the first outside, the crossing is interpolated linearly. A
+    non-finite error (a diverged run) counts as outside.
 
     Returns
     -------
     dict
         ``envelope`` (amplitude, or None when no point exceeds the bound), ``kind``: ``"crossed"``,
         ``"below_range"`` (the least severe point already exceeds it; envelope = that amplitude as a
-        bound) or ``"above_range"`` (never exceeded; valid at least up to ``at_least``, the last point).
+        bound) or ``"above_range"`` (never exceeded; valid at least up to ``at_least``, the last
+        point).
     """
     a = np.asarray(amplitudes, dtype=float)
     e = np.asarray(errors, dtype=float)
     outside = ~(e <= bound)
     if not outside.any():
-        return {"envelope": None, "kind": "above_range", "at_least": float(a[-1]), "bound": float(bound)}
+        return {
+            "envelope": None,
+            "kind": "above_range",
+            "at_least": float(a[-1]),
+            "bound": float(bound),
+        }
     i = int(np.argmax(outside))
     if i == 0:
         return {"envelope": float(a[0]), "kind": "below_range", "bound": float(bound)}
@@ -222,6 +264,12 @@ def validity_envelope(amplitudes, errors, bound):
         frac = (bound - e[i - 1]) / (e[i] - e[i - 1])
         crossing = a[i - 1] + frac * (a[i] - a[i - 1])
     else:
-        crossing = a[i]  # a diverged point: the crossing lies between a[i-1] and a[i]; report the upper end
-    return {"envelope": float(crossing), "kind": "crossed", "between": [float(a[i - 1]), float(a[i])],
-            "bound": float(bound)}
+        crossing = a[
+            i
+        ]  # a diverged point: the crossing lies between a[i-1] and a[i]; report the upper end
+    return {
+        "envelope": float(crossing),
+        "kind": "crossed",
+        "between": [float(a[i - 1]), float(a[i])],
+        "bound": float(bound),
+    }

@@ -1,1 +1,2 @@
-"""Configuration files: scenario and campaign schemas, validated into frozen objects."""
+"""Configuration files: scenario and campaign schemas, validated into frozen records of values and
+file hashes (what they refer to is loaded by the assembly, cosim.runs.assemble)."""

@@ -11,8 +11,18 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import Discriminator, Field, StrictBool, StrictFloat, StrictInt, StrictStr, Tag, WrapValidator
-from pydantic import field_validator, model_validator
+from pydantic import (
+    Discriminator,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    Tag,
+    WrapValidator,
+    field_validator,
+    model_validator,
+)
 
 from cosim.config.models import Flag, Integer, Number, Table, Text, fail
 
@@ -22,26 +32,40 @@ UNION_TAGS = frozenset({"<list>", "<range>"})
 
 
 def _scalars(values, handler):
-    """A parameter's listed values: numbers, strings or booleans, at least one, none repeated."""
+    """A parameter's listed values: numbers, strings, booleans or lists of numbers (the values of
+    a list-valued key such as ``controller.allocation_weights``), at least one, none repeated."""
     if isinstance(values, list):
         if not values:
             fail("empty list of values")
         for v in values:
+            if isinstance(v, list) and v and all(_is_number(x) for x in v):
+                continue
             if isinstance(v, (dict, list)) or not isinstance(v, (int, float, str, bool)):
-                fail(f"{v!r}: values must be numbers, strings or booleans")
+                fail(f"{v!r}: values must be numbers, strings, booleans or lists of numbers")
         if len({repr(v) for v in values}) != len(values):
             fail("repeated values")
     return handler(values)
 
 
-Values = Annotated[list[Union[StrictBool, StrictInt, StrictFloat, StrictStr]], WrapValidator(_scalars)]
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+Values = Annotated[
+    list[Union[StrictBool, StrictInt, StrictFloat, StrictStr, list[Union[StrictInt, StrictFloat]]]],
+    WrapValidator(_scalars),
+]
 
 
 class RangeTable(Table):
-    """``{ min, max[, num][, integer] }``: a grid's evenly spaced points, or a sampler's interval."""
+    """``{ min, max[, num][, integer] }``: a grid's evenly spaced points, or a sampler's
+    interval."""
+
     min: Number
     max: Number
-    num: Integer | None = Field(None, ge=1, description="grid only: the number of points, ends included")
+    num: Integer | None = Field(
+        None, ge=1, description="grid only: the number of points, ends included"
+    )
     integer: Flag = False
 
     @model_validator(mode="after")
@@ -61,17 +85,25 @@ def _parameter_tag(value):
     return None
 
 
-Parameter = Annotated[Union[Annotated[Values, Tag("<list>")], Annotated[RangeTable, Tag("<range>")]],
-                      Discriminator(_parameter_tag, custom_error_type="cosim", custom_error_message="{reason}",
-                                    custom_error_context={"reason": "must be a list of values or a table "
-                                                                    "{min, max[, num]}"})]
+Parameter = Annotated[
+    Union[Annotated[Values, Tag("<list>")], Annotated[RangeTable, Tag("<range>")]],
+    Discriminator(
+        _parameter_tag,
+        custom_error_type="cosim",
+        custom_error_message="{reason}",
+        custom_error_context={"reason": "must be a list of values or a table {min, max[, num]}"},
+    ),
+]
 
 
 class SamplerTable(Table):
     """``[sampler]``: a grid (every combination) or a seeded sample of ``n`` points."""
+
     kind: Literal["grid", "random", "lhs", "sobol"] = "grid"
     n: Integer | None = Field(None, ge=1, description="samplers only: the number of runs")
-    seed: Integer | None = Field(None, ge=0, description="samplers only: so the sample can be drawn again")
+    seed: Integer | None = Field(
+        None, ge=0, description="samplers only: so the sample can be drawn again"
+    )
 
     @model_validator(mode="after")
     def _sized(self):
@@ -84,12 +116,17 @@ class SamplerTable(Table):
         if self.seed is None:
             fail("required: an integer >= 0, so the sample can be drawn again", "seed")
         if self.kind == "sobol" and self.n & (self.n - 1):
-            fail(f"{self.n} is not a power of 2; a Sobol sample keeps its balance only at 2^m points", "n")
+            fail(
+                f"{self.n} is not a power of 2; a Sobol sample keeps its balance only at 2^m "
+                "points",
+                "n",
+            )
         return self
 
 
 class ReportTable(Table):
     """``[report]``: the parameters on the envelope figures' axes and the metric they show."""
+
     x: Text | None = None
     y: Text | None = None
     metric: Text = "fpa_max_dev_from_nominal_deg"
@@ -97,11 +134,14 @@ class ReportTable(Table):
 
 class CampaignFile(Table):
     """A campaign file. ``scenario`` is checked against the folder given as validation context."""
+
     scenario: Text = Field(description="the base scenario file, relative to the campaign file")
     name: Text | None = None
     description: Text = ""
     keep_time_series: Flag = False
-    overrides: dict[str, Any] = Field(default_factory=dict, description="scenario keys fixed for every run")
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description="scenario keys fixed for every run"
+    )
     sampler: SamplerTable = Field(default_factory=SamplerTable)
     parameters: dict[str, Parameter] = Field(min_length=1, description="scenario keys to vary")
     report: ReportTable = Field(default_factory=ReportTable)
@@ -123,12 +163,22 @@ class CampaignFile(Table):
             if not isinstance(spec, RangeTable):
                 continue
             if grid and spec.num is None:
-                fail("required for a grid range: the number of points, an integer >= 1", "parameters", key, "num")
+                fail(
+                    "required for a grid range: the number of points, an integer >= 1",
+                    "parameters",
+                    key,
+                    "num",
+                )
             if grid and spec.num > 1 and spec.min == spec.max:
                 fail("min == max with num > 1 would repeat one value", "parameters", key)
             if not grid and spec.num is not None:
-                fail(f"num is for a grid; the {self.sampler.kind} sampler draws n points in [min, max]",
-                     "parameters", key, "num")
+                fail(
+                    f"num is for a grid; the {self.sampler.kind} sampler draws n points in [min, "
+                    "max]",
+                    "parameters",
+                    key,
+                    "num",
+                )
         for axis in ("x", "y"):
             value = getattr(self.report, axis)
             if value is not None and value not in self.parameters:
@@ -137,10 +187,14 @@ class CampaignFile(Table):
 
 
 #: What is said of a key a table does not know.
-UNKNOWN_KEY = {"": "unknown key (expected one of description, keep_time_series, name, overrides, "
-                   "parameters, report, sampler, scenario)",
-               "sampler": "unknown key (expected kind, n, seed)",
-               "report": "unknown key (expected x, y, metric)"}
+UNKNOWN_KEY = {
+    "": "unknown key (expected one of description, keep_time_series, name, overrides, "
+    "parameters, report, sampler, scenario)",
+    "sampler": "unknown key (expected kind, n, seed)",
+    "report": "unknown key (expected x, y, metric)",
+}
 #: What is said of a required key that is missing (or an empty table).
-REQUIRED = {"scenario": "required: the base scenario file, relative to the campaign file",
-            "parameters": "required: at least one scenario key to vary"}
+REQUIRED = {
+    "scenario": "required: the base scenario file, relative to the campaign file",
+    "parameters": "required: at least one scenario key to vary",
+}

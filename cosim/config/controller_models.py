@@ -16,13 +16,10 @@ from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from cosim import PROJECT_ROOT
 from cosim.config.fields import Flag, Number, Table, Text, bounded, fail
-from cosim.infra.errors import ScenarioError, read_json
+from cosim.config.names import COMMAND_NAMES, MEASURED_SIGNALS, SIGNAL_NAMES  # noqa: F401
+from cosim.infra.errors import ScenarioError
+from cosim.infra.files import read_json
 
-# Kept in step with cosim.controllers.protocol (a test checks): the configuration layer sits below
-# the controllers and cannot import them.
-SIGNAL_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m",
-                "fpa_ref_rad", "vtas_ref_mps", "fpa_error_rad", "vtas_error_mps")
-COMMAND_NAMES = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
 CONTROLLER_KINDS = ("ism_uio", "statespace", "python", "fmu")
 
 # The paper's worked example (seed paper, Section 4.1): "the modulation gain is chosen as rho = 2".
@@ -38,45 +35,112 @@ Command = Literal[COMMAND_NAMES]
 Convention = Literal["deviation", "absolute"]
 #: A matrix as TOML writes it: rows of numbers.
 Matrix = list[list[Number]]
-#: The signals a controller may read that are measured (plant outputs plus noise): the first six.
-MEASURED_SIGNALS = SIGNAL_NAMES[:6]
 
 
 class _InputFilter(Table):
     """What every kind shares: the harness's first-order low-pass on the measured signals the
     controller reads (cosim/sim/loop.py ``_input_filter``), after the sensor noise."""
+
     input_filter_hz: bounded("controller.input_filter_hz") | None = Field(
-        None, description="cutoff (Hz) of a first-order low-pass on the measured signals the controller reads, "
-                          "after the sensor noise; at most controller_rate_hz / 2; absent: no filter")
+        None,
+        description="cutoff (Hz) of a first-order low-pass on the measured signals the controller "
+        "reads, "
+        "after the sensor noise; at most controller_rate_hz / 2; absent: no filter",
+    )
     input_filter_signals: list[Literal[MEASURED_SIGNALS]] | None = Field(
-        None, min_length=1, description="the measured signals the filter acts on (default: every one the "
-                                        "controller reads); each must be one it reads")
+        None,
+        min_length=1,
+        description="the measured signals the filter acts on (default: every one the "
+        "controller reads); each must be one it reads",
+    )
+
+    airspeed: Literal["air_data", "complementary"] | None = Field(
+        None,
+        description="the airspeed the controller reads as vtas_mps: the air data (default) or a "
+        "complementary filter of air data (low frequency) and inertial acceleration (high)",
+    )
+    airspeed_filter_tau_s: bounded("controller.airspeed_filter_tau_s") | None = Field(
+        None, description="time constant of the complementary airspeed filter (default 10 s)"
+    )
+
+    @model_validator(mode="after")
+    def _airspeed(self):
+        if self.airspeed_filter_tau_s is not None and self.airspeed != "complementary":
+            fail(
+                'needs airspeed = "complementary" (the filter it is the time constant of)',
+                "airspeed_filter_tau_s",
+            )
+        return self
 
     @model_validator(mode="after")
     def _filter_signals(self):
         names = self.input_filter_signals
         if names is not None:
             if self.input_filter_hz is None:
-                fail("needs input_filter_hz (the cutoff of the filter it selects signals for)", "input_filter_signals")
+                fail(
+                    "needs input_filter_hz (the cutoff of the filter it selects signals for)",
+                    "input_filter_signals",
+                )
             if len(set(names)) != len(names):
                 fail("names a signal twice", "input_filter_signals")
         return self
 
 
-class IsmUioController(_InputFilter):
+class IsmUioTable(_InputFilter):
     """``kind = "ism_uio"``: the paper's law, its gains and smoothing."""
+
     kind: Literal["ism_uio"] = "ism_uio"
-    gains: Literal["paper", "synthesized"] | None = Field(None, description="default 'paper'; not with artifact")
+    gains: Literal["paper", "synthesized", "lqr"] | None = Field(
+        None,
+        description="default 'paper'; 'lqr': F from the paper's (42) with its Q and R; "
+        "not with artifact",
+    )
     rho: bounded("controller.rho") = PAPER_RHO
     delta: bounded("controller.delta") = DEFAULT_DELTA
     adaptive_rho: Flag = False
     artifact: Text | None = Field(None, description="a design artifact (JSON) from `cosim design`")
     allocation_weights: list[bounded("controller.allocation_weights")] | None = Field(
-        None, min_length=2, max_length=2,
-        description="[w_elevator, w_stabilizer]: the fixed allocation on the input-weighted B (u = W^1/2 u~)")
+        None,
+        min_length=2,
+        max_length=2,
+        description="[w_elevator, w_stabilizer]: the fixed allocation on the input-weighted B (u = "
+        "W^1/2 u~)",
+    )
     gain_bound: bounded("controller.gain_bound") | None = Field(
-        None, description="bound on the spectral norm ||F||_2 of the synthesized state-feedback gain (design "
-                          "coordinates, rad of virtual control per unit of design state); gains = 'synthesized' only")
+        None,
+        description="bound on the spectral norm ||F||_2 of the synthesized state-feedback gain "
+        "(design "
+        "coordinates, rad of virtual control per unit of design state); gains = 'synthesized' only",
+    )
+
+    gamma_slack: bounded("controller.gamma_slack") | None = Field(
+        None,
+        description="synthesized gains: the multiple of the smallest feasible gamma_2 the "
+        "synthesis is solved at (default 1.05)",
+    )
+    airspeed_gain_bound: bounded("controller.airspeed_gain_bound") | None = Field(
+        None,
+        description="synthesized gains: bound on the airspeed feed-through |(F + GCA) H e_V| (rad "
+        "of virtual control per m/s), an LMI of the synthesis",
+    )
+    autothrottle: Literal["paper", "matched"] | None = Field(
+        None,
+        description="the speed loop's PI: the paper's Kp 0.6, Ki 0.9 (default) or designed for "
+        "the engine lag flown ([engine] lag_s)",
+    )
+    allocation: Literal["fixed", "split"] | None = Field(
+        None,
+        description="the paper's fixed allocation (default) or the frequency split: the "
+        "stabilizer takes the slow part of its command, the elevator the fast part",
+    )
+    allocation_split_tau_s: bounded("controller.allocation_split_tau_s") | None = Field(
+        None, description="time constant of the frequency split (default 10 s)"
+    )
+    rho_authority: bounded("controller.rho_authority") | None = Field(
+        None,
+        description="rho as this fraction of the largest rho whose sliding term stays within every "
+        "surface's travel from trim; with adaptive_rho, the cap of the adaptive gain",
+    )
 
     @field_validator("artifact")
     @classmethod
@@ -90,19 +154,49 @@ class IsmUioController(_InputFilter):
         if self.artifact is not None and "gains" in self.model_fields_set:
             fail("give either gains or artifact (the artifact carries its gains)", "gains")
         if self.artifact is not None and self.allocation_weights is not None:
-            fail("give the weights to `cosim design --allocation-weights`; the artifact carries them",
-                 "allocation_weights")
+            fail(
+                "give the weights to `cosim design --allocation-weights`; the artifact carries "
+                "them",
+                "allocation_weights",
+            )
         if self.artifact is not None and self.gain_bound is not None:
-            fail("give the bound to `cosim design --gain-bound`; the artifact carries its gains", "gain_bound")
+            fail(
+                "give the bound to `cosim design --gain-bound`; the artifact carries its gains",
+                "gain_bound",
+            )
         if self.gain_bound is not None and (self.gains or "paper") == "paper":
-            # cosim.design.pipeline.GAIN_BOUND_REFUSAL says the same (the design layer sits above this one).
-            fail("needs gains = \"synthesized\": the bound is a constraint of the LMI synthesis, and the "
-                 "paper's printed F is not synthesized", "gain_bound")
-        weighted = self.allocation_weights is not None and list(self.allocation_weights) != [1.0, 1.0]
+            # cosim.design.pipeline.GAIN_BOUND_REFUSAL says the same (the design layer sits above
+            # this one).
+            fail(
+                'needs gains = "synthesized": the bound is a constraint of the LMI synthesis, and '
+                "the "
+                "paper's printed F is not synthesized",
+                "gain_bound",
+            )
+        weighted = self.allocation_weights is not None and list(self.allocation_weights) != [
+            1.0,
+            1.0,
+        ]
         if weighted and (self.gains or "paper") == "paper":
-            # cosim.design.weights.PAPER_REFUSAL says the same (the design layer sits above this one).
-            fail("needs gains = \"synthesized\": the paper's printed F was designed for the unweighted "
-                 "allocation (W = I) and is not a design for a weighted one", "allocation_weights")
+            # cosim.design.weights.PAPER_REFUSAL says the same (the design layer sits above this
+            # one).
+            fail(
+                'needs gains = "synthesized": the paper\'s printed F was designed for the '
+                "unweighted "
+                "allocation (W = I) and is not a design for a weighted one",
+                "allocation_weights",
+            )
+        synth_only = ("gamma_slack", "airspeed_gain_bound")
+        for key in synth_only:
+            if getattr(self, key) is not None and (self.gains or "paper") != "synthesized":
+                fail('needs gains = "synthesized": it is an option of the LMI synthesis', key)
+        if self.allocation_split_tau_s is not None and self.allocation != "split":
+            fail('needs allocation = "split"', "allocation_split_tau_s")
+        for key in (*synth_only, "autothrottle", "allocation"):
+            if getattr(self, key) is not None and self.artifact is not None:
+                fail("give it to `cosim design`; the artifact carries its design", key)
+        if self.rho_authority is not None and "rho" in self.model_fields_set:
+            fail("give rho or rho_authority (which sizes rho), not both", "rho_authority")
         if self.adaptive_rho and "rho" in self.model_fields_set:
             fail("not used with adaptive_rho = true (the gain comes from (47), (50))", "rho")
         return self
@@ -110,18 +204,31 @@ class IsmUioController(_InputFilter):
 
 class _External(_InputFilter):
     """What the kinds other than the paper's law share."""
-    signals: Convention = Field("deviation", description="inputs and commands as deviations from trim, or absolute")
+
+    signals: Convention = Field(
+        "deviation", description="inputs and commands as deviations from trim, or absolute"
+    )
 
 
-class StateSpaceController(_External):
+class StateSpaceTable(_External):
     """``kind = "statespace"``: a linear system, inline matrices, a file or a Python function."""
+
     kind: Literal["statespace"]
-    inputs: list[Signal] | None = Field(None, description="signal names, in the order of B's columns")
-    outputs: list[Command] | None = Field(None, description="command names, in the order of C's rows")
-    system: Text | None = Field(None, description="'file.toml', 'file.npz' (relative to the scenario) "
-                                                  "or 'module:function' returning a control system")
+    inputs: list[Signal] | None = Field(
+        None, description="signal names, in the order of B's columns"
+    )
+    outputs: list[Command] | None = Field(
+        None, description="command names, in the order of C's rows"
+    )
+    system: Text | None = Field(
+        None,
+        description="'file.toml', 'file.npz' (relative to the scenario) "
+        "or 'module:function' returning a control system",
+    )
     time: Literal["continuous", "discrete"] | None = Field(None, description="default 'continuous'")
-    dt_s: Number | None = Field(None, gt=0.0, description="sampling period of a discrete system given inline")
+    dt_s: Number | None = Field(
+        None, gt=0.0, description="sampling period of a discrete system given inline"
+    )
     A: Matrix | None = None
     B: Matrix | None = None
     C: Matrix | None = None
@@ -152,22 +259,34 @@ class StateSpaceController(_External):
         return self
 
 
-class PythonController(_External):
+class PythonTable(_External):
     """``kind = "python"``: a class implementing the Controller protocol."""
+
     kind: Literal["python"]
-    class_: Text = Field(alias="class", description="'module:Class' (the scenario's folder is on the path)")
-    options: dict[str, Any] = Field(default_factory=dict, description="keyword arguments of the constructor")
+    class_: Text = Field(
+        alias="class", description="'module:Class' (the scenario's folder is on the path)"
+    )
+    options: dict[str, Any] = Field(
+        default_factory=dict, description="keyword arguments of the constructor"
+    )
 
     model_config = Table.model_config | {"populate_by_name": True}
 
 
-class FmuController(_External):
+class FmuTable(_External):
     """``kind = "fmu"``: an FMI 2.0 or 3.0 co-simulation FMU, stepped once per controller period."""
+
     kind: Literal["fmu"]
     fmu: Text = Field(description="the .fmu file, relative to the scenario")
-    inputs: dict[str, Signal | list[Signal]] = Field(description="FMU input variable = a signal, or a list for an array")
-    outputs: dict[Command, Text] = Field(description="command = FMU output variable, 'name' or 'name[i]' (0-based)")
-    parameters: dict[str, Any] = Field(default_factory=dict, description="FMU parameters by name; arrays as nested lists")
+    inputs: dict[str, Signal | list[Signal]] = Field(
+        description="FMU input variable = a signal, or a list for an array"
+    )
+    outputs: dict[Command, Text] = Field(
+        description="command = FMU output variable, 'name' or 'name[i]' (0-based)"
+    )
+    parameters: dict[str, Any] = Field(
+        default_factory=dict, description="FMU parameters by name; arrays as nested lists"
+    )
 
     @model_validator(mode="after")
     def _all_commands(self):
@@ -187,16 +306,23 @@ def _kind(value):
 
 
 #: The ``[controller]`` table, chosen by its ``kind`` (default "ism_uio").
-Controller = Annotated[Union[Annotated[IsmUioController, Tag("ism_uio")],
-                             Annotated[StateSpaceController, Tag("statespace")],
-                             Annotated[PythonController, Tag("python")],
-                             Annotated[FmuController, Tag("fmu")]],
-                       Discriminator(_kind, custom_error_type="union_kind",
-                                     custom_error_message=f"kind must be one of {', '.join(CONTROLLER_KINDS)}",
-                                     custom_error_context={"expected": ", ".join(CONTROLLER_KINDS)})]
+ControllerTable = Annotated[
+    Union[
+        Annotated[IsmUioTable, Tag("ism_uio")],
+        Annotated[StateSpaceTable, Tag("statespace")],
+        Annotated[PythonTable, Tag("python")],
+        Annotated[FmuTable, Tag("fmu")],
+    ],
+    Discriminator(
+        _kind,
+        custom_error_type="union_kind",
+        custom_error_message=f"kind must be one of {', '.join(CONTROLLER_KINDS)}",
+        custom_error_context={"expected": ", ".join(CONTROLLER_KINDS)},
+    ),
+]
 
 
-#: What Controller.from_design reads from an artifact: matrices, and the autothrottle gains.
+#: What IsmUioController.from_design reads from an artifact: matrices, and the autothrottle gains.
 _ARTIFACT_MATRICES = ("A", "C", "A0", "L", "H", "F", "G", "L_r", "B2")
 
 
@@ -220,5 +346,8 @@ def check_artifact(path):
         if matrix.ndim not in (1, 2) or not np.isfinite(matrix).all():
             fail(f"design artifact {path}: {key!r} is not a finite matrix")
     gains = data.get("autothrottle")
-    if not (isinstance(gains, dict) and all(isinstance(gains.get(k), (int, float)) for k in ("Kp", "Ki"))):
+    if not (
+        isinstance(gains, dict)
+        and all(isinstance(gains.get(k), (int, float)) for k in ("Kp", "Ki"))
+    ):
         fail(f"design artifact {path}: no autothrottle Kp and Ki")

@@ -2,49 +2,58 @@
 
 A spec holds values only (numbers, names, paths), so a scenario pickles to a campaign's workers and
 hashes with what it flies: a state-space file's matrices and an FMU's SHA-256 are part of the
-scenario's hash. Everything a kind refers to (a system file or function, a class, an FMU) is loaded
-and checked here, before anything flies; a problem is a :class:`ScenarioError` naming the key.
+scenario's hash. A state-space kind's system (file or function) is read here, since its matrices
+are values the scenario hashes; a class or an FMU is loaded and checked by the assembly
+(:mod:`cosim.runs.assemble`), once, before anything flies. A problem is a :class:`ScenarioError`
+naming the key.
 """
 
-import contextlib
 import hashlib
-import importlib
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from cosim.config.controller_models import COMMAND_NAMES, DEFAULT_DELTA, PAPER_RHO, SIGNAL_NAMES
-from cosim.infra.errors import ScenarioError, read_toml
+from cosim.config.controller_models import (
+    COMMAND_NAMES,
+    SIGNAL_NAMES,
+    IsmUioTable,
+)
+from cosim.config.fields import record_of
+from cosim.infra.errors import ScenarioError
+from cosim.infra.files import read_toml
+from cosim.infra.user_code import load_object
 
 
-@dataclass(frozen=True)
-class ControllerSpec:
-    """The paper's law: which gains and smoothing. ``gains`` is None exactly when a design
-    ``artifact`` is given."""
-    gains: str | None = "paper"
-    rho: float = PAPER_RHO
-    delta: float = DEFAULT_DELTA
-    adaptive_rho: bool = False
-    artifact: str | None = None
-    allocation_weights: tuple | None = None
-    #: Bound on ||F||_2 of the synthesized gains (``cosim design --gain-bound``); None: unbounded.
-    gain_bound: float | None = None
-    #: Cutoff (Hz) of the loop's first-order low-pass on the measured inputs; None: no filter.
-    input_filter_hz: float | None = None
-    #: The measured signals it filters (names); None: every one the controller reads.
-    input_filter_signals: tuple | None = None
-    kind: str = "ism_uio"
+def _mode(spec):
+    """The law's mode: "adaptive" for adaptive_rho, "linear" for rho = 0, else "fixed"."""
+    if spec.adaptive_rho:
+        return "adaptive"
+    return "linear" if spec.rho == 0.0 else "fixed"
+
+
+#: The paper's law's spec: the ``kind = "ism_uio"`` table's fields, generated from
+#: :class:`~cosim.config.controller_models.IsmUioTable` (a key added there is here). ``gains`` is
+#: None exactly when a design ``artifact`` is given; ``mode`` is the law's mode rule, written once.
+ControllerSpec = record_of(
+    "ControllerSpec",
+    __name__,
+    [IsmUioTable],
+    namespace={"mode": property(_mode)},
+    doc="The paper's law: which gains and smoothing (the ``[controller]`` table of kind "
+    "``ism_uio``, as parsed); ``mode``: adaptive, linear (rho = 0) or fixed.",
+)
 
 
 @dataclass(frozen=True)
 class StateSpaceSpec:
     """A linear controller ``x' = A x + B u, y = C x + D u`` (or ``x[k+1] = ...``), u the input
-    signals in ``inputs`` order, y the commands in ``outputs`` order. ``dt_s`` is None for continuous
-    time. ``nonlinear`` names a ``module:function`` returning a python-control NonlinearIOSystem,
+    signals in ``inputs`` order, y the commands in ``outputs`` order. ``dt_s`` is None for
+    continuous time. ``nonlinear`` names a ``module:function`` returning a python-control
+    NonlinearIOSystem,
     rebuilt where it flies (its matrices are then empty)."""
+
     signals: str
     inputs: tuple
     outputs: tuple
@@ -57,22 +66,27 @@ class StateSpaceSpec:
     system: str | None = None
     nonlinear: str | None = None
     source_dir: str = ""
-    input_filter_hz: float | None = None   # as ControllerSpec's
+    input_filter_hz: float | None = None  # as ControllerSpec's
     input_filter_signals: tuple | None = None
     kind: str = "statespace"
+    airspeed: str | None = None  # as ControllerSpec's
+    airspeed_filter_tau_s: float | None = None
 
 
 @dataclass(frozen=True)
 class PythonSpec:
     """A user's class implementing the Controller protocol: ``module:Class``, constructed as
     ``Class(rate_hz=..., **options)`` once per run (the scenario's folder on the import path)."""
+
     signals: str
     class_ref: str
-    options: tuple = ()           # ((name, value), ...): hashable, like every spec
+    options: tuple = ()  # ((name, value), ...): hashable, like every spec
     source_dir: str = ""
-    input_filter_hz: float | None = None   # as ControllerSpec's
+    input_filter_hz: float | None = None  # as ControllerSpec's
     input_filter_signals: tuple | None = None
     kind: str = "python"
+    airspeed: str | None = None  # as ControllerSpec's
+    airspeed_filter_tau_s: float | None = None
 
     def option_map(self):
         return {name: _lists(value) for name, value in self.options}
@@ -81,16 +95,19 @@ class PythonSpec:
 @dataclass(frozen=True)
 class FmuSpec:
     """An FMI co-simulation FMU: its file (as written, and resolved), SHA-256, and the mappings."""
+
     signals: str
-    fmu: str                      # as the scenario wrote it
-    fmu_path: str                 # resolved against the scenario's folder (where, not what: not hashed)
+    fmu: str  # as the scenario wrote it
+    fmu_path: str  # resolved against the scenario's folder (where, not what: not hashed)
     sha256: str
-    inputs: tuple                 # ((variable, signal | (signals...)), ...)
-    outputs: tuple                # ((command, "var" | "var[i]"), ...)
-    parameters: tuple             # ((variable, value), ...)
-    input_filter_hz: float | None = None   # as ControllerSpec's
+    inputs: tuple  # ((variable, signal | (signals...)), ...)
+    outputs: tuple  # ((command, "var" | "var[i]"), ...)
+    parameters: tuple  # ((variable, value), ...)
+    input_filter_hz: float | None = None  # as ControllerSpec's
     input_filter_signals: tuple | None = None
     kind: str = "fmu"
+    airspeed: str | None = None  # as ControllerSpec's
+    airspeed_filter_tau_s: float | None = None
 
     def input_map(self):
         return {var: (list(sig) if isinstance(sig, tuple) else sig) for var, sig in self.inputs}
@@ -102,8 +119,8 @@ class FmuSpec:
         return {var: _lists(value) for var, value in self.parameters}
 
 
-#: Spec fields that say where a kind's files are, not what flies: left out of the scenario's hash (like
-#: its ``source``), so a scenario copied elsewhere with its files keeps its hash.
+#: Spec fields that say where a kind's files are, not what flies: left out of the scenario's hash
+# (like : its ``source``), so a scenario copied elsewhere with its files keeps its hash.
 WHERE_FIELDS = ("source_dir", "fmu_path")
 
 
@@ -118,26 +135,49 @@ def _lists(value):
 def _filter_fields(table):
     """The input filter's keys of a ``[controller]`` table (every kind has them), as spec fields."""
     signals = table.input_filter_signals
-    return {"input_filter_hz": table.input_filter_hz,
-            "input_filter_signals": None if signals is None else tuple(signals)}
+    return {
+        "input_filter_hz": table.input_filter_hz,
+        "input_filter_signals": None if signals is None else tuple(signals),
+        "airspeed": table.airspeed,
+        "airspeed_filter_tau_s": table.airspeed_filter_tau_s,
+    }
 
 
 def build_spec(table, source, rate_hz):
     """The spec of a validated ``[controller]`` table (``source``: the scenario file)."""
     if table.kind == "ism_uio":
-        weights = None if table.allocation_weights is None else tuple(float(w) for w in table.allocation_weights)
-        return ControllerSpec(gains=None if table.artifact is not None else (table.gains or "paper"),
-                              rho=table.rho, delta=table.delta, adaptive_rho=table.adaptive_rho,
-                              artifact=table.artifact, allocation_weights=weights, gain_bound=table.gain_bound,
-                              **_filter_fields(table))
+        weights = (
+            None
+            if table.allocation_weights is None
+            else tuple(float(w) for w in table.allocation_weights)
+        )
+        return ControllerSpec(
+            gains=None if table.artifact is not None else (table.gains or "paper"),
+            rho=table.rho,
+            delta=table.delta,
+            adaptive_rho=table.adaptive_rho,
+            artifact=table.artifact,
+            allocation_weights=weights,
+            gain_bound=table.gain_bound,
+            gamma_slack=table.gamma_slack,
+            airspeed_gain_bound=table.airspeed_gain_bound,
+            autothrottle=table.autothrottle,
+            rho_authority=table.rho_authority,
+            allocation=table.allocation,
+            allocation_split_tau_s=table.allocation_split_tau_s,
+            **_filter_fields(table),
+        )
     folder = Path(source).resolve().parent if source else Path.cwd()
     if table.kind == "statespace":
         return _statespace(table, source, folder, rate_hz)
     if table.kind == "python":
-        spec = PythonSpec(signals=table.signals, class_ref=table.class_,
-                          options=tuple((k, _tuples(v)) for k, v in table.options.items()), source_dir=str(folder),
-                          **_filter_fields(table))
-        check_python_class(spec, source, rate_hz)
+        spec = PythonSpec(
+            signals=table.signals,
+            class_ref=table.class_,
+            options=tuple((k, _tuples(v)) for k, v in table.options.items()),
+            source_dir=str(folder),
+            **_filter_fields(table),
+        )
         return spec
     return _fmu(table, source, folder, rate_hz)
 
@@ -166,8 +206,12 @@ def _statespace(table, source, folder, rate_hz):
         inputs, outputs = _names_from(inputs, outputs, f_in, f_out, source, "controller.system")
         origin = "controller.system"
         if table.time is not None and (table.time == "discrete") != (dt is not None):
-            raise ScenarioError(source, "controller.time", f"is {table.time!r} but {table.system} is "
-                                f"{'discrete' if dt is not None else 'continuous'}")
+            raise ScenarioError(
+                source,
+                "controller.time",
+                f"is {table.time!r} but {table.system} is "
+                f"{'discrete' if dt is not None else 'continuous'}",
+            )
     m = len(inputs)
     if nonlinear is None:
         arrays = _check_shapes(mats, m, source, origin)
@@ -175,40 +219,72 @@ def _statespace(table, source, folder, rate_hz):
     else:
         arrays, nx = {k: np.zeros((0, 0)) for k in "ABCD"}, nonlinear[1]
         if nonlinear[2] != m or nonlinear[3] != len(COMMAND_NAMES):
-            raise ScenarioError(source, "controller.system", f"{table.system} has {nonlinear[2]} inputs and "
-                                f"{nonlinear[3]} outputs; the scenario maps {m} signals to 3 commands")
+            raise ScenarioError(
+                source,
+                "controller.system",
+                f"{table.system} has {nonlinear[2]} inputs and "
+                f"{nonlinear[3]} outputs; the scenario maps {m} signals to 3 commands",
+            )
     if dt is not None and not math.isclose(dt, period, rel_tol=1e-9):
-        raise ScenarioError(source, "controller.dt_s" if origin == "controller" else origin,
-                            f"a discrete system's dt ({dt:g} s) must equal the controller period "
-                            f"1/timing.controller_rate_hz = {period:g} s")
+        raise ScenarioError(
+            source,
+            "controller.dt_s" if origin == "controller" else origin,
+            f"a discrete system's dt ({dt:g} s) must equal the controller period "
+            f"1/timing.controller_rate_hz = {period:g} s",
+        )
     x0 = tuple(float(v) for v in (table.x0 or [0.0] * nx))
     if len(x0) != nx:
-        raise ScenarioError(source, "controller.x0", f"has {len(x0)} entries; the system has {nx} states")
-    return StateSpaceSpec(signals=table.signals, inputs=tuple(inputs), outputs=tuple(outputs),
-                          A=_tuples(arrays["A"].tolist()), B=_tuples(arrays["B"].tolist()),
-                          C=_tuples(arrays["C"].tolist()), D=_tuples(arrays["D"].tolist()), dt_s=dt, x0=x0,
-                          system=table.system, nonlinear=None if nonlinear is None else table.system,
-                          source_dir=str(folder), **_filter_fields(table))
+        raise ScenarioError(
+            source, "controller.x0", f"has {len(x0)} entries; the system has {nx} states"
+        )
+    return StateSpaceSpec(
+        signals=table.signals,
+        inputs=tuple(inputs),
+        outputs=tuple(outputs),
+        A=_tuples(arrays["A"].tolist()),
+        B=_tuples(arrays["B"].tolist()),
+        C=_tuples(arrays["C"].tolist()),
+        D=_tuples(arrays["D"].tolist()),
+        dt_s=dt,
+        x0=x0,
+        system=table.system,
+        nonlinear=None if nonlinear is None else table.system,
+        source_dir=str(folder),
+        **_filter_fields(table),
+    )
 
 
 def _names_from(inputs, outputs, f_in, f_out, source, key):
     """The scenario's signal names, or the system's own (a file's ``inputs``/``outputs``)."""
     for name, given, own in (("inputs", inputs, f_in), ("outputs", outputs, f_out)):
         if given is not None and own is not None and list(given) != list(own):
-            raise ScenarioError(source, f"controller.{name}", f"{list(given)} differs from the system's own "
-                                f"{name} {list(own)}")
+            raise ScenarioError(
+                source,
+                f"controller.{name}",
+                f"{list(given)} differs from the system's own {name} {list(own)}",
+            )
     inputs = inputs if inputs is not None else f_in
     outputs = outputs if outputs is not None else f_out
     if inputs is None:
-        raise ScenarioError(source, "controller.inputs", "required: the system does not name its inputs")
+        raise ScenarioError(
+            source, "controller.inputs", "required: the system does not name its inputs"
+        )
     if outputs is None:
-        raise ScenarioError(source, "controller.outputs", "required: the system does not name its outputs")
+        raise ScenarioError(
+            source, "controller.outputs", "required: the system does not name its outputs"
+        )
     bad = [n for n in inputs if n not in SIGNAL_NAMES]
     if bad:
-        raise ScenarioError(source, key, f"input {bad[0]!r} is not a signal; known: {', '.join(SIGNAL_NAMES)}")
+        raise ScenarioError(
+            source, key, f"input {bad[0]!r} is not a signal; known: {', '.join(SIGNAL_NAMES)}"
+        )
     if sorted(outputs) != sorted(COMMAND_NAMES) or len(set(inputs)) != len(inputs):
-        raise ScenarioError(source, key, f"outputs must name each command once ({', '.join(COMMAND_NAMES)}) "
-                            f"and inputs each signal at most once, not {list(outputs)} / {list(inputs)}")
+        raise ScenarioError(
+            source,
+            key,
+            f"outputs must name each command once ({', '.join(COMMAND_NAMES)}) "
+            f"and inputs each signal at most once, not {list(outputs)} / {list(inputs)}",
+        )
     return list(inputs), list(outputs)
 
 
@@ -222,21 +298,37 @@ def _check_shapes(mats, m, source, origin):
         try:
             arr = np.array(value, dtype=float)
         except (TypeError, ValueError):
-            raise ScenarioError(source, f"{origin}.{k}" if origin == "controller" else origin,
-                                f"{k} is not a numeric matrix (rows of equal length)") from None
+            raise ScenarioError(
+                source,
+                f"{origin}.{k}" if origin == "controller" else origin,
+                f"{k} is not a numeric matrix (rows of equal length)",
+            ) from None
         if arr.ndim == 1 and arr.size == 0:
             arr = arr.reshape(0, 0)
         if arr.ndim != 2 or not np.isfinite(arr).all():
-            raise ScenarioError(source, f"{origin}.{k}" if origin == "controller" else origin,
-                                f"{k} must be a finite matrix (rows of numbers)")
+            raise ScenarioError(
+                source,
+                f"{origin}.{k}" if origin == "controller" else origin,
+                f"{k} must be a finite matrix (rows of numbers)",
+            )
         arrays[k] = arr
     if "D" not in arrays:
         raise ScenarioError(source, origin, "the system has no D matrix")
     given = [k for k in "ABC" if k in arrays]
     if given and len(given) != 3:
-        raise ScenarioError(source, f"controller.{'ABC'[len(given)] if 'A' in given else 'A'}",
-                            "a dynamic controller needs A, B and C (a static gain only D)")
+        raise ScenarioError(
+            source,
+            f"controller.{'ABC'[len(given)] if 'A' in given else 'A'}",
+            "a dynamic controller needs A, B and C (a static gain only D)",
+        )
     nx = arrays["A"].shape[0] if "A" in arrays else 0
+    if max(nx, m) > MAX_SYSTEM_ORDER:
+        raise ScenarioError(
+            source,
+            origin,
+            f"the system has {nx} states and {m} inputs; at most {MAX_SYSTEM_ORDER} each "
+            "(a controller step is a matrix-vector product per tick)",
+        )
     want = {"A": (nx, nx), "B": (nx, m), "C": (3, nx), "D": (3, m)}
     for k in "ABCD":
         if k not in arrays:
@@ -244,9 +336,12 @@ def _check_shapes(mats, m, source, origin):
         elif arrays[k].size == 0 and 0 in want[k]:
             arrays[k] = np.zeros(want[k])
         elif arrays[k].shape != want[k]:
-            raise ScenarioError(source, f"{origin}.{k}" if origin == "controller" else origin,
-                                f"{k} is {arrays[k].shape[0]}x{arrays[k].shape[1]}; with {nx} states, {m} input "
-                                f"signals and 3 commands it must be {want[k][0]}x{want[k][1]}")
+            raise ScenarioError(
+                source,
+                f"{origin}.{k}" if origin == "controller" else origin,
+                f"{k} is {arrays[k].shape[0]}x{arrays[k].shape[1]}; with {nx} states, {m} input "
+                f"signals and 3 commands it must be {want[k][0]}x{want[k][1]}",
+            )
     return arrays
 
 
@@ -255,33 +350,82 @@ def _system_file(path, source):
     key = "controller.system"
     if path.suffix == ".toml":
         try:
-            return _system_values(read_toml(path, ScenarioError, missing="no such system file"), path)
+            return _system_values(
+                read_toml(path, ScenarioError, missing="no such system file"), path
+            )
         except ScenarioError as exc:
             raise ScenarioError(source, key, f"{path}: {exc.reason}") from None
     if path.suffix != ".npz":
         raise ScenarioError(source, key, f"{path.name}: a system file is .toml or .npz")
-    if not path.is_file():
-        raise ScenarioError(source, key, f"no such system file {path}")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k].tolist() for k in npz.files}
-    except (OSError, ValueError) as exc:
-        raise ScenarioError(source, key, f"{path}: not a readable .npz file ({exc})") from None
+    data = _npz_values(path, source, key)
     try:
         return _system_values(data, path)
     except ScenarioError as exc:
         raise ScenarioError(source, key, f"{path}: {exc.reason}") from None
 
 
+#: The largest system a controller may be: its states, inputs and outputs (each). A step is a
+#: matrix-vector product per tick, so order n costs ~n² multiply-adds each 1/120 s and the ZOH
+#: sampling an n×n matrix exponential; at 200 states that is 40,000 per tick, several times the
+#: airframe's own frame. Controllers in this project have 0 to 10 states.
+MAX_SYSTEM_ORDER = 200
+#: The largest array of an .npz system file, uncompressed: a 200 × 200 float64 matrix is 320 kB,
+#: so 4 MiB admits any system within MAX_SYSTEM_ORDER and refuses a zip bomb before it inflates.
+MAX_NPZ_ARRAY_BYTES = 4 * 2**20
+
+
+def _npz_values(path, source, key):
+    """The arrays of an .npz system file as lists, each checked for size before it is read."""
+    import os
+    import stat
+    import zipfile
+
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise ScenarioError(source, key, f"no such system file {path}") from None
+    except OSError as exc:
+        raise ScenarioError(source, key, f"{path}: cannot be read: {exc.strerror}") from None
+    if stat.S_ISDIR(mode):
+        raise ScenarioError(source, key, f"{path}: is a directory, not a system file")
+    if not stat.S_ISREG(mode):
+        raise ScenarioError(
+            source, key, f"{path}: is not a regular file (a FIFO, socket or device)"
+        )
+    try:
+        with zipfile.ZipFile(path) as archive:
+            big = [i for i in archive.infolist() if i.file_size > MAX_NPZ_ARRAY_BYTES]
+        if big:
+            raise ScenarioError(
+                source,
+                key,
+                f"{path}: array {big[0].filename!r} is {big[0].file_size} bytes uncompressed, over "
+                f"the {MAX_NPZ_ARRAY_BYTES // 2**20} MiB limit (systems of at most "
+                f"{MAX_SYSTEM_ORDER} states)",
+            )
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k].tolist() for k in npz.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        # np.load takes a file that starts with the zip magic for an archive; BadZipFile is not an
+        # OSError or ValueError.
+        raise ScenarioError(source, key, f"{path}: not a readable .npz file ({exc})") from None
+
+
 def _system_values(data, path):
-    unknown = sorted(set(data) - {"A", "B", "C", "D", "dt_s", "time", "inputs", "outputs", "provenance"})
+    unknown = sorted(
+        set(data) - {"A", "B", "C", "D", "dt_s", "time", "inputs", "outputs", "provenance"}
+    )
     if unknown:
-        raise ScenarioError(path, "", f"unknown key {unknown[0]!r} (known: A, B, C, D, time, dt_s, inputs, outputs)")
+        raise ScenarioError(
+            path, "", f"unknown key {unknown[0]!r} (known: A, B, C, D, time, dt_s, inputs, outputs)"
+        )
     time = data.get("time", "discrete" if "dt_s" in data else "continuous")
     if time not in ("continuous", "discrete"):
         raise ScenarioError(path, "", f"time must be 'continuous' or 'discrete', not {time!r}")
     dt = data.get("dt_s")
-    if time == "discrete" and not (isinstance(dt, (int, float)) and dt > 0):
+    if time == "discrete" and not (
+        isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0
+    ):
         raise ScenarioError(path, "", "a discrete system needs dt_s > 0 (its sampling period, s)")
     if time == "continuous" and dt is not None:
         raise ScenarioError(path, "", "dt_s is for time = 'discrete'")
@@ -295,104 +439,71 @@ def _system_values(data, path):
     return mats, (None if time == "continuous" else float(dt)), names["inputs"], names["outputs"]
 
 
-@contextlib.contextmanager
-def _on_path(folder):
-    """The scenario's folder first on ``sys.path`` while a user's module is imported."""
-    sys.path.insert(0, str(folder))
-    try:
-        yield
-    finally:
-        with contextlib.suppress(ValueError):
-            sys.path.remove(str(folder))
-
-
-def load_object(ref, folder, source, key):
-    """The object ``module:name`` names (the scenario's folder on the path); ScenarioError if not."""
-    module_name, _, name = ref.partition(":")
-    if not module_name or not name:
-        raise ScenarioError(source, key, f"{ref!r} is not 'module:name'")
-    try:
-        with _on_path(folder):
-            module = importlib.import_module(module_name)
-    except Exception as exc:            # a user's module: any error it raises on import is bad input
-        raise ScenarioError(source, key, f"cannot import {module_name!r}: {type(exc).__name__}: {exc}") from None
-    obj = module
-    for part in name.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            raise ScenarioError(source, key, f"module {module_name!r} has no {name!r}")
-    return obj
-
-
 def _system_function(ref, source, folder):
-    """(matrices, dt, nonlinear, inputs, outputs) of a ``module:function`` returning a control system."""
+    """(matrices, dt, nonlinear, inputs, outputs) of a ``module:function`` returning a control
+    system."""
     import control
 
     key = "controller.system"
     fn = load_object(ref, folder, source, key)
     try:
         sys_ = fn()
-    except Exception as exc:            # a user's function
+    except Exception as exc:  # a user's function
         raise ScenarioError(source, key, f"{ref}() raised {type(exc).__name__}: {exc}") from None
     if sys_ is True or not isinstance(sys_, control.NonlinearIOSystem):
-        raise ScenarioError(source, key, f"{ref}() returned {type(sys_).__name__}, not a control.StateSpace "
-                            "or control.NonlinearIOSystem")
+        raise ScenarioError(
+            source,
+            key,
+            f"{ref}() returned {type(sys_).__name__}, not a control.StateSpace "
+            "or control.NonlinearIOSystem",
+        )
     dt = sys_.dt
     if dt is True:
-        raise ScenarioError(source, key, f"{ref}() is discrete with an unspecified dt (True); give its period")
+        raise ScenarioError(
+            source, key, f"{ref}() is discrete with an unspecified dt (True); give its period"
+        )
     dt = None if not dt else float(dt)
     if isinstance(sys_, control.StateSpace):
         mats = {"A": sys_.A, "B": sys_.B, "C": sys_.C, "D": sys_.D}
         return mats, dt, None, None, None
+    if max(sys_.nstates, sys_.ninputs, sys_.noutputs) > MAX_SYSTEM_ORDER:
+        raise ScenarioError(
+            source,
+            key,
+            f"{ref}() has {sys_.nstates} states, {sys_.ninputs} inputs, {sys_.noutputs} "
+            f"outputs; at most {MAX_SYSTEM_ORDER} each",
+        )
     return {}, dt, (ref, sys_.nstates, sys_.ninputs, sys_.noutputs), None, None
-
-
-# ----------------------------------------------------------------------------------------------
-# python
-
-
-def check_python_class(spec, source, rate_hz):
-    """Import and construct the user's class once; refuse what cannot fly."""
-    cls = load_object(spec.class_ref, spec.source_dir, source, "controller.class")
-    if not isinstance(cls, type):
-        raise ScenarioError(source, "controller.class", f"{spec.class_ref} is not a class")
-    try:
-        obj = cls(rate_hz=rate_hz, **spec.option_map())
-    except Exception as exc:            # a user's constructor
-        raise ScenarioError(source, "controller.options", f"{spec.class_ref}(rate_hz={rate_hz}, **options) raised "
-                            f"{type(exc).__name__}: {exc}") from None
-    missing = [a for a in ("rate_hz", "input_names", "new_context") if not hasattr(obj, a)]
-    if missing:
-        raise ScenarioError(source, "controller.class", f"{spec.class_ref} does not implement the Controller "
-                            f"protocol: no {', '.join(missing)} (see cosim/controllers/protocol.py)")
-    if obj.rate_hz != rate_hz:
-        raise ScenarioError(source, "controller.class", f"{spec.class_ref} runs at {obj.rate_hz} Hz; the "
-                            f"scenario's controller rate is {rate_hz} Hz")
-    names = list(obj.input_names)
-    bad = [n for n in names if n not in SIGNAL_NAMES]
-    if bad or len(set(names)) != len(names):
-        raise ScenarioError(source, "controller.class", f"{spec.class_ref}.input_names must be distinct "
-                            f"signals of {', '.join(SIGNAL_NAMES)}; got {names}")
-    diag = list(getattr(obj, "diagnostic_names", ()))
-    if not all(isinstance(d, str) and d.isidentifier() for d in diag) or len(set(diag)) != len(diag):
-        raise ScenarioError(source, "controller.class", f"{spec.class_ref}.diagnostic_names must be distinct "
-                            f"identifiers; got {diag}")
 
 
 # ----------------------------------------------------------------------------------------------
 # fmu
 
 
-def _fmu(table, source, folder, rate_hz):
-    from cosim.config.fmu_check import check_fmu_controller
+def _fmu_digest(path):
+    """The FMU file's SHA-256, or None when it is no regular file this process can read: the
+    assembly's check (:mod:`cosim.controllers.fmu_check`) then refuses it with its reason."""
+    try:
+        if not path.is_file():
+            return None
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
 
+
+def _fmu(table, source, folder, rate_hz):
+    """The FMU kind's values and its file's hash; the FMU itself is checked by the assembly."""
     path = Path(table.fmu)
     path = path if path.is_absolute() else folder / path
     inputs = {var: sig for var, sig in table.inputs.items()}
-    check_fmu_controller(str(source), path, inputs, dict(table.outputs), dict(table.parameters), rate_hz)
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    return FmuSpec(signals=table.signals, fmu=table.fmu, fmu_path=str(path.resolve()), sha256=digest,
-                   inputs=tuple((var, _tuples(sig)) for var, sig in inputs.items()),
-                   outputs=tuple(table.outputs.items()),
-                   parameters=tuple((var, _tuples(v)) for var, v in table.parameters.items()),
-                   **_filter_fields(table))
+    digest = _fmu_digest(path)
+    return FmuSpec(
+        signals=table.signals,
+        fmu=table.fmu,
+        fmu_path=str(path.resolve()),
+        sha256=digest,
+        inputs=tuple((var, _tuples(sig)) for var, sig in inputs.items()),
+        outputs=tuple(table.outputs.items()),
+        parameters=tuple((var, _tuples(v)) for var, v in table.parameters.items()),
+        **_filter_fields(table),
+    )

@@ -17,6 +17,7 @@ DEFAULT_PREFILTER_TAU_S = 2.0
 @dataclass(frozen=True)
 class FpaStep:
     """From ``time_s`` on, the raw FPA command is ``fpa_deg`` (absolute flight-path angle)."""
+
     time_s: float
     fpa_deg: float
 
@@ -28,14 +29,18 @@ class ReferenceSpec:
     ``initial_fpa_deg`` (copied from ``[initial]``) is the command before the first step and the
     prefilter's rest state at t = 0. The airspeed command is the trim airspeed.
     """
+
     fpa: tuple[FpaStep, ...]
     prefilter: str = "second_order"
     prefilter_tau_s: float = DEFAULT_PREFILTER_TAU_S
     initial_fpa_deg: float = 0.0
 
 
-def paper_fpa_series(duration_s, base_deg=0.0, step_deg=3.0, first_s=5.0, climb_s=20.0, level_s=10.0):
-    """The paper's kind of FPA series: climb at ``base + step`` for ``climb_s``, level for ``level_s``, repeat.
+def paper_fpa_series(
+    duration_s, base_deg=0.0, step_deg=3.0, first_s=5.0, climb_s=20.0, level_s=10.0
+):
+    """The paper's kind of FPA series: climb at ``base + step`` for ``climb_s``, level for
+    ``level_s``, repeat.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Scenario files: TOML -> frozen dataclasses, validated by the typed models of cosim.config.models.
+"""Scenario files: TOML -> validated by the typed tables of cosim.config.models -> frozen records.
 
 A scenario says what to fly (initial condition, FPA reference), with which controller, which faults
 to inject and how to judge the run (thresholds on metrics). The schema, with every key, type, unit
@@ -24,127 +24,130 @@ from pydantic import ValidationError
 
 from cosim import PROJECT_ROOT
 from cosim.config import models
-from cosim.config.models import (  # noqa: F401  (the names the rest of the code imports from here)
-    BOUNDS, DEFAULT_DAMAGE_FRACTION, DEFAULT_DELTA, DEFAULT_PREFILTER_TAU_S, DESIGN_ALTITUDE_M,
-    DESIGN_MASS_KG, DESIGN_VTAS_MPS, FAULT_KINDS, GAINS, NOISE_BIASES, NOISE_SIGNALS, PAPER_RHO, PREFILTERS,
-    PROFILE_TABLES, STOPS, SURFACES, TURBULENCE_KINDS, Bound)
 from cosim.config.controller_specs import (  # noqa: F401  (re-exported)
-    WHERE_FIELDS, ControllerSpec, FmuSpec, PythonSpec, StateSpaceSpec, build_spec)
-from cosim.config.names import CMD_NAMES, LINEAR_NAMES, MEAS_NAMES, OBS_NAMES, OUTPUT_NAMES
+    WHERE_FIELDS,
+    ControllerSpec,
+    FmuSpec,
+    PythonSpec,
+    StateSpaceSpec,
+    build_spec,
+)
+from cosim.config.fields import record_of
+from cosim.config.models import (  # noqa: F401  (the names the rest of the code imports from here)
+    BOUNDS,
+    DEFAULT_DAMAGE_FRACTION,
+    DEFAULT_DELTA,
+    DEFAULT_PREFILTER_TAU_S,
+    DESIGN_ALTITUDE_M,
+    DESIGN_MASS_KG,
+    DESIGN_VTAS_MPS,
+    FAULT_KINDS,
+    GAINS,
+    MEASURED_SIGNALS,
+    NOISE_BIASES,
+    PAPER_RHO,
+    PREFILTERS,
+    PROFILE_TABLES,
+    STOPS,
+    SURFACES,
+    TURBULENCE_KINDS,
+    Bound,
+)
 from cosim.config.reference import FpaStep, ReferenceSpec, paper_fpa_series  # noqa: F401  (re-exported)
 from cosim.config.schema import first_error
-from cosim.infra.errors import ScenarioError, read_toml
+from cosim.infra.errors import ScenarioError
+from cosim.infra.files import read_toml
 from cosim.infra.provenance import hash_file, hash_object
 
-#: A run may take at most this fraction of the machine's physical memory (estimate_run_bytes): the
-#: rest is left for the system, other runs and the report.
-RUN_MEMORY_FRACTION = 0.5
-#: What a run's process holds besides its arrays (imports, three JSBSim instances, the design):
-#: measured peak RSS 262 MiB for nominal.toml's 60 s run, whose arrays estimate_run_bytes puts at 18 MiB.
-RUN_PROCESS_BYTES = 256 * 2**20
 #: Where ``[scenario] profile = "<name>"`` is found: ``profiles/<name>.toml`` at the project root.
 PROFILES_DIR = PROJECT_ROOT / "profiles"
 
-@dataclass(frozen=True)
-class Timing:
-    """Integer rates: the plant (JSBSim) steps at ``plant_rate_hz``, the controller at a divisor of it."""
-    plant_rate_hz: int = 120
-    controller_rate_hz: int = 120
-
-    @property
-    def plant_steps_per_control(self) -> int:
-        return self.plant_rate_hz // self.controller_rate_hz
-
-
-@dataclass(frozen=True)
-class Initial:
-    """The trim condition the run starts from (defaults: the paper's design point)."""
-    mass_kg: float = DESIGN_MASS_KG
-    vtas_mps: float = DESIGN_VTAS_MPS
-    altitude_m: float = DESIGN_ALTITUDE_M
-    fpa_deg: float = 0.0
-
-
-@dataclass(frozen=True)
-class FaultSpec:
-    """One fault. Positions are absolute surface angles in degrees; unused parameters are None."""
-    kind: str
-    start_s: float
-    surface: str | None = None
-    end_s: float | None = None
-    rate_deg_s: float | None = None
-    target_deg: float | None = None
-    position_deg: float | None = None
-    effectiveness: float | None = None
-    damage_fraction: float | None = None
-    stop: str | None = None
-    index: int = field(default=0, compare=False)      # position in the file's [[faults]] list
-    source: str = field(default="", compare=False)    # the scenario file, for FaultHooks' errors
-
 
 def _set_fields(spec) -> dict:
-    """A dataclass's fields that are not None, as a dict."""
+    """A record's fields that are not None, as a dict."""
     return {k: v for k, v in asdict(spec).items() if v is not None}
 
 
-@dataclass(frozen=True)
-class ActuatorOverride:
-    """Overrides of one surface's actuator model; None keeps the airframe's default."""
-    rate_limit_deg_s: float | None = None
-    lag_s: float | None = None
-    min_deg: float | None = None
-    max_deg: float | None = None
-
-    def as_overrides(self) -> dict:
-        """The set keys only, as the plants' ``actuators=`` argument expects them."""
-        return _set_fields(self)
+def _plant_steps_per_control(timing) -> int:
+    return timing.plant_rate_hz // timing.controller_rate_hz
 
 
-@dataclass(frozen=True)
-class TurbulenceSpec:
-    """JSBSim turbulence: a model, its strength (wind speed at 20 ft or a severity index), a seed."""
-    kind: str
-    seed: int
-    wind_speed_mps: float | None = None
-    severity: int | None = None
+# The records the rest of the code reads, generated from the tables of cosim.config.models (one
+# typed model per table: a key added to a table is in its record).
 
-    def as_plant_dict(self) -> dict:
-        """The set keys only, as the airframe's ``turbulence=`` argument expects them."""
-        return _set_fields(self)
+Timing = record_of(
+    "Timing",
+    __name__,
+    [models.TimingTable],
+    namespace={
+        "plant_steps_per_control": property(lambda t: t.plant_rate_hz // t.controller_rate_hz)
+    },
+    doc="Integer rates (Hz): the plant (JSBSim) steps at ``plant_rate_hz``, the controller at a "
+    "divisor of it; ``plant_steps_per_control`` plant frames per controller tick.",
+)
+Initial = record_of(
+    "Initial",
+    __name__,
+    [models.InitialTable],
+    doc="The trim condition the run starts from (defaults: the paper's design point).",
+)
+FaultSpec = record_of(
+    "FaultSpec",
+    __name__,
+    [models.JamFault, models.RunawayFault, models.HardoverFault]
+    + [models.LossOfEffectivenessFault, models.AirframeDamageFault],
+    first=("kind", "start_s", "surface"),  # FaultSpec("jam", 1.0, "elevator", ...)
+    extra=[
+        ("index", int, field(default=0, compare=False)),  # position in the file's [[faults]]
+        ("source", str, field(default="", compare=False)),  # the scenario file, for FaultHooks
+    ],
+    doc="One fault. Positions are absolute surface angles in degrees; unused parameters are None.",
+)
+ActuatorOverride = record_of(
+    "ActuatorOverride",
+    __name__,
+    [models.ActuatorTable],
+    namespace={"as_overrides": _set_fields},
+    doc="Overrides of one surface's actuator model; None keeps the airframe's default. "
+    "``as_overrides()``: the set keys only, as the plants' ``actuators=`` argument expects them.",
+)
+TurbulenceSpec = record_of(
+    "TurbulenceSpec",
+    __name__,
+    [models.TurbulenceTable],
+    namespace={"as_plant_dict": _set_fields},
+    doc="JSBSim turbulence: a model, its strength (a severity index), a seed. "
+    "``as_plant_dict()``: the set keys only, as the airframe's ``turbulence=`` argument takes "
+    "them.",
+)
 
 
-@dataclass(frozen=True)
-class NoiseSpec:
-    """Sensor errors per measured signal (SI/rad): seeded Gaussian noise (one standard deviation each)
-    and a constant bias (``bias_<signal>``, either sign), both added where the measurement is taken."""
-    seed: int = 0
-    q_rad_s: float = 0.0
-    vtas_mps: float = 0.0
-    theta_rad: float = 0.0
-    alpha_rad: float = 0.0
-    fpa_rad: float = 0.0
-    altitude_m: float = 0.0
-    bias_q_rad_s: float = 0.0
-    bias_vtas_mps: float = 0.0
-    bias_alpha_rad: float = 0.0
-    bias_theta_rad: float = 0.0
-    bias_fpa_rad: float = 0.0
-    bias_altitude_m: float = 0.0
+def _noise_enabled(noise) -> bool:
+    """True when a measurement differs from the plant output: any noise or any bias."""
+    return any(getattr(noise, name) > 0.0 for name in MEASURED_SIGNALS) or noise.biased
 
-    @property
-    def enabled(self) -> bool:
-        """True when a measurement differs from the plant output: any noise or any bias."""
-        return any(getattr(self, name) > 0.0 for name in NOISE_SIGNALS) or self.biased
 
-    @property
-    def biased(self) -> bool:
-        return any(getattr(self, name) != 0.0 for name in NOISE_BIASES)
+def _noise_biased(noise) -> bool:
+    return any(getattr(noise, name) != 0.0 for name in NOISE_BIASES)
+
+
+NoiseSpec = record_of(
+    "NoiseSpec",
+    __name__,
+    [models.NoiseTable],
+    drop=("scale",),  # applied at load: the scaled standard deviations are what flies
+    namespace={"enabled": property(_noise_enabled), "biased": property(_noise_biased)},
+    doc="Sensor errors per measured signal (SI/rad): seeded Gaussian noise (one standard deviation "
+    "each) and a constant bias (``bias_<signal>``, either sign), both added where the measurement "
+    "is taken; ``enabled``: any of them set.",
+)
 
 
 @dataclass(frozen=True)
 class ProfileRef:
     """The flight profile a scenario was merged with (``[scenario] profile``): its name, its file
     (relative to the project root) and the file's SHA-256, recorded in the run's manifest."""
+
     name: str
     path: str
     sha256: str
@@ -153,6 +156,7 @@ class ProfileRef:
 @dataclass(frozen=True)
 class Scenario:
     """A parsed, validated scenario. Build with :func:`load_scenario`."""
+
     source: str
     name: str
     verifies: str
@@ -172,7 +176,8 @@ class Scenario:
     overrides: tuple[tuple[str, object], ...] = ()
     #: ``[engine] lag_s``: the EPR lag (s) both plants fly; None keeps the airframe's default.
     engine_lag_s: float | None = None
-    #: The profile whose tables sit below the file's (the values above are the merged ones), or None.
+    #: The profile whose tables sit below the file's (the values above are the merged ones), or
+    # None.
     profile: ProfileRef | None = None
 
     @property
@@ -189,8 +194,9 @@ class Scenario:
 
     @property
     def design_gains(self) -> str | None:
-        """The gain set of the design flown: the paper's law's, or "paper" for the other kinds (their
-        runs use the design for the paper's linear model only: the twins and the lock-step prediction)."""
+        """The gain set of the design flown: the paper's law's, or "paper" for the other kinds
+        (their runs use the design for the paper's linear model only: the twins and the lock-step
+        prediction)."""
         return self.controller.gains if self.controller.kind == "ism_uio" else "paper"
 
     @property
@@ -204,13 +210,35 @@ class Scenario:
         return getattr(self.controller, "gain_bound", None)
 
     @property
+    def design_options(self) -> dict:
+        """The paper's law's design options (issue 20) that are set, as ``build_design`` keywords;
+        the engine lag is added when an autothrottle choice is made (the speed loop is designed
+        and judged on the engine flown)."""
+        c = self.controller
+        out = {
+            key: getattr(c, key)
+            for key in ("gamma_slack", "airspeed_gain_bound", "autothrottle", "allocation")
+            if getattr(c, key, None) is not None
+        }
+        if getattr(c, "allocation_split_tau_s", None) is not None:
+            out["split_tau_s"] = c.allocation_split_tau_s
+        if out.get("autothrottle") is not None:
+            from cosim.config.fields import DEFAULT_ENGINE_LAG_S
+
+            out["engine_lag_s"] = (
+                DEFAULT_ENGINE_LAG_S if self.engine_lag_s is None else self.engine_lag_s
+            )
+        return out
+
+    @property
     def input_filter_hz(self) -> float | None:
         """Cutoff (Hz) of the low-pass on the controller's measured inputs, or None (no filter)."""
         return getattr(self.controller, "input_filter_hz", None)
 
     @property
     def input_filter_signals(self) -> tuple | None:
-        """The measured signals the input filter acts on, or None (every one the controller reads)."""
+        """The measured signals the input filter acts on, or None (every one the controller
+        reads)."""
         return getattr(self.controller, "input_filter_signals", None)
 
     def artifact_path(self) -> Path | None:
@@ -234,7 +262,8 @@ class Scenario:
 
     @cached_property
     def hash(self) -> str:
-        """SHA-256 of the parsed content (without ``source``, the override list and the profile, which
+        """SHA-256 of the parsed content (without ``source``, the override list and the profile,
+        which
         only say where the values came from: a profile's values are in the merged tables)."""
         d = self.as_dict()
         d.pop("source")
@@ -251,11 +280,28 @@ class Scenario:
 
 
 #: (table, key, default) of the keys :attr:`Scenario.hash` leaves out at their default.
-_LATER_DEFAULTS = (("controller", "kind", "ism_uio"), ("controller", "allocation_weights", None),
-                   ("noise", "alpha_rad", 0.0), ("noise", "fpa_rad", 0.0), ("noise", "altitude_m", 0.0),
-                   *(("noise", name, 0.0) for name in NOISE_BIASES),
-                   ("controller", "gain_bound", None), ("controller", "input_filter_hz", None),
-                   ("controller", "input_filter_signals", None))
+_LATER_DEFAULTS = (
+    ("controller", "kind", "ism_uio"),
+    ("controller", "allocation_weights", None),
+    ("noise", "alpha_rad", 0.0),
+    ("noise", "fpa_rad", 0.0),
+    ("noise", "altitude_m", 0.0),
+    *(("noise", name, 0.0) for name in NOISE_BIASES),
+    ("controller", "gain_bound", None),
+    ("controller", "input_filter_hz", None),
+    ("controller", "input_filter_signals", None),
+    # issue 20: design options and the airspeed source
+    ("controller", "gamma_slack", None),
+    ("controller", "airspeed_gain_bound", None),
+    ("controller", "autothrottle", None),
+    ("controller", "rho_authority", None),
+    ("controller", "allocation", None),
+    ("controller", "allocation_split_tau_s", None),
+    ("controller", "airspeed", None),
+    ("controller", "airspeed_filter_tau_s", None),
+    ("noise", "along_track_accel_mps2", 0.0),
+    ("noise", "bias_along_track_accel_mps2", 0.0),
+)
 
 
 def scenario_from_dict(d, source=None) -> Scenario:
@@ -281,26 +327,54 @@ def scenario_from_dict(d, source=None) -> Scenario:
 
     source = str(d["source"] if source is None else source)
     c = dict(d["controller"])
-    spec_class = {"ism_uio": ControllerSpec, "statespace": StateSpaceSpec, "python": PythonSpec,
-                  "fmu": FmuSpec}[c.get("kind", "ism_uio")]
+    spec_class = {
+        "ism_uio": ControllerSpec,
+        "statespace": StateSpaceSpec,
+        "python": PythonSpec,
+        "fmu": FmuSpec,
+    }[c.get("kind", "ism_uio")]
     controller = spec_class(**{k: _tuples(v) for k, v in c.items()})
     ref = d["reference"]
-    reference = ReferenceSpec(fpa=tuple(FpaStep(**step) for step in ref["fpa"]), prefilter=ref["prefilter"],
-                              prefilter_tau_s=ref["prefilter_tau_s"], initial_fpa_deg=ref["initial_fpa_deg"])
-    faults = tuple(FaultSpec(**fault, index=i, source=source) for i, fault in enumerate(d["faults"]))
+    reference = ReferenceSpec(
+        fpa=tuple(FpaStep(**step) for step in ref["fpa"]),
+        prefilter=ref["prefilter"],
+        prefilter_tau_s=ref["prefilter_tau_s"],
+        initial_fpa_deg=ref["initial_fpa_deg"],
+    )
+    faults = tuple(
+        FaultSpec(**fault, index=i, source=source) for i, fault in enumerate(d["faults"])
+    )
     actuators = tuple(sorted((s, ActuatorOverride(**ov)) for s, ov in d["actuators"].items()))
     turbulence = None if d["turbulence"] is None else TurbulenceSpec(**d["turbulence"])
-    return Scenario(source=source, name=d["name"], verifies=d["verifies"], duration_s=d["duration_s"],
-                    expect=d["expect"], expect_reason=d["expect_reason"], airframe=d["airframe"],
-                    timing=Timing(**d["timing"]), initial=Initial(**d["initial"]), controller=controller,
-                    reference=reference, faults=faults, actuators=actuators, turbulence=turbulence,
-                    noise=NoiseSpec(**d["noise"]), thresholds=tuple(d["thresholds"].items()),
-                    overrides=tuple((k, v) for k, v in d["overrides"].items()), engine_lag_s=d["engine_lag_s"],
-                    profile=None if d.get("profile") is None else ProfileRef(**d["profile"]))
+    return Scenario(
+        source=source,
+        name=d["name"],
+        verifies=d["verifies"],
+        duration_s=d["duration_s"],
+        expect=d["expect"],
+        expect_reason=d["expect_reason"],
+        airframe=d["airframe"],
+        timing=Timing(**d["timing"]),
+        initial=Initial(**d["initial"]),
+        controller=controller,
+        reference=reference,
+        faults=faults,
+        actuators=actuators,
+        turbulence=turbulence,
+        noise=NoiseSpec(**d["noise"]),
+        thresholds=tuple(d["thresholds"].items()),
+        overrides=tuple((k, v) for k, v in d["overrides"].items()),
+        engine_lag_s=d["engine_lag_s"],
+        profile=None if d.get("profile") is None else ProfileRef(**d["profile"]),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
 # Loading
+
+
+#: Joins the scenario keys one override (a campaign parameter) sets to the same value.
+LINK = "+"
 
 
 def load_scenario(path, overrides=None) -> Scenario:
@@ -312,27 +386,33 @@ def load_scenario(path, overrides=None) -> Scenario:
         The TOML file.
     overrides : mapping of str to value, optional
         Dotted scenario keys and their values, applied before validation and validated like file
-        keys, e.g. ``{"faults[0].rate_deg_s": 2.0, "initial.mass_kg": 250000.0}``.
+        keys, e.g. ``{"faults[0].rate_deg_s": 2.0, "initial.mass_kg": 250000.0}``; a key
+        ``"a+b"`` sets both ``a`` and ``b`` to the value (:data:`LINK`).
 
     Raises
     ------
     ScenarioError
-        Naming the file, the key (marked ``(override)`` when it came from ``overrides``) and the reason.
+        Naming the file, the key (marked ``(override)`` when it came from ``overrides``) and the
+        reason.
     """
     source = str(path)
     raw = read_toml(path, ScenarioError)
     overridden = set()
     applied = []
     for key, value in dict(overrides or {}).items():
-        _apply_override(raw, source, str(key), value)
-        overridden.add(str(key))
-        applied.append((str(key), _plain(value)))
+        # "a+b": one value for several keys (a campaign's linked seeds, e.g.
+        # "turbulence.seed+noise.seed"); each is applied and validated as if given alone.
+        for part in str(key).split(LINK):
+            _apply_override(raw, source, part, value)
+            overridden.add(part)
+            applied.append((part, _plain(value)))
     profile, from_profile = _merge_profile(raw, source, overridden)
     return _build(raw, source, overridden, tuple(applied), profile, from_profile)
 
 
 def _shown(path):
-    """``path`` relative to the project root when it is inside it (as errors and manifests name it)."""
+    """``path`` relative to the project root when it is inside it (as errors and manifests name
+    it)."""
     try:
         return Path(path).resolve().relative_to(PROJECT_ROOT.resolve()).as_posix()
     except ValueError:
@@ -356,11 +436,17 @@ def _merge_profile(raw, source, overridden):
         return None, frozenset()
     key = _display("scenario.profile", overridden)
     if not isinstance(name, str) or not models.PLAIN_NAME.match(name):
-        raise ScenarioError(source, key, f"must be the name of a profile in profiles/ (a plain name), not {name!r}")
+        raise ScenarioError(
+            source, key, f"must be the name of a profile in profiles/ (a plain name), not {name!r}"
+        )
     path = PROFILES_DIR / f"{name}.toml"
-    if not path.is_file():
+    if os.path.lexists(path) and not path.is_file():  # a folder, FIFO or device: read_toml says
+        pass
+    elif not path.is_file():
         known = sorted(p.stem for p in PROFILES_DIR.glob("*.toml"))
-        raise ScenarioError(source, key, f"no profile {_shown(path)}; known: {', '.join(known) or 'none'}")
+        raise ScenarioError(
+            source, key, f"no profile {_shown(path)}; known: {', '.join(known) or 'none'}"
+        )
     shown, of = _shown(path), f" (the profile of {source})"
     try:
         data = read_toml(path, ScenarioError)
@@ -369,7 +455,10 @@ def _merge_profile(raw, source, overridden):
     try:
         models.ProfileFile.model_validate(data)
     except ValidationError as exc:
-        unknown = {"": f"not a table a profile holds (profile, {', '.join(PROFILE_TABLES)})", **models.UNKNOWN_KEY}
+        unknown = {
+            "": f"not a table a profile holds (profile, {', '.join(PROFILE_TABLES)})",
+            **models.UNKNOWN_KEY,
+        }
         bad, reason = first_error(exc, models.UNION_TAGS, unknown)
         raise ScenarioError(shown, bad, reason + of) from None
     supplied = set()
@@ -378,7 +467,8 @@ def _merge_profile(raw, source, overridden):
 
 
 def _merge_below(node, below, prefix, supplied):
-    """Copy into the table ``node`` every key of ``below`` it lacks (recursing into tables both have);
+    """Copy into the table ``node`` every key of ``below`` it lacks (recursing into tables both
+    have);
     note each copied key's dotted name in ``supplied``."""
     for key, value in below.items():
         name = f"{prefix}.{key}" if prefix else key
@@ -410,8 +500,11 @@ def _apply_override(raw, source, key, value):
             items = node.get(name)
             if not isinstance(items, list) or int(index) >= len(items):
                 count = len(items) if isinstance(items, list) else 0
-                raise ScenarioError(source, f"{key} (override)",
-                                    f"no {name}[{index}] to override (the file has {count})")
+                raise ScenarioError(
+                    source,
+                    f"{key} (override)",
+                    f"no {name}[{index}] to override (the file has {count})",
+                )
             if last:
                 raise ScenarioError(source, f"{key} (override)", "cannot replace a whole list item")
             node = items[int(index)]
@@ -430,6 +523,8 @@ def _plain(value):
     """numpy scalars (from campaigns) -> Python scalars, so the parsed scenario is JSON-clean."""
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
+    if isinstance(value, (list, tuple)):  # a list-valued key (campaigns sweep them)
+        return [_plain(v) for v in value]
     if isinstance(value, numbers.Integral):
         return int(value)
     if isinstance(value, numbers.Real):
@@ -462,74 +557,52 @@ def _build(raw, source, overridden, applied, profile=None, from_profile=frozense
         steps = paper_fpa_series(sc.duration_s, base_deg=f.initial.fpa_deg)
     else:
         steps = [FpaStep(s.time_s, s.fpa_deg) for s in ref.fpa]
-    tau = None if ref.prefilter == "none" else (
-        DEFAULT_PREFILTER_TAU_S if ref.prefilter_tau_s is None else ref.prefilter_tau_s)
-    reference = ReferenceSpec(fpa=tuple(steps), prefilter=ref.prefilter, prefilter_tau_s=tau,
-                              initial_fpa_deg=f.initial.fpa_deg)
-    faults = tuple(FaultSpec(**fault.model_dump(), index=i, source=source) for i, fault in enumerate(f.faults))
-    actuators = tuple(sorted((s, ActuatorOverride(**ov.model_dump())) for s, ov in f.actuators.items()))
-    turbulence = (None if f.turbulence is None or f.turbulence.kind == "none"
-                  else TurbulenceSpec(**f.turbulence.model_dump()))
+    tau = (
+        None
+        if ref.prefilter == "none"
+        else (DEFAULT_PREFILTER_TAU_S if ref.prefilter_tau_s is None else ref.prefilter_tau_s)
+    )
+    reference = ReferenceSpec(
+        fpa=tuple(steps),
+        prefilter=ref.prefilter,
+        prefilter_tau_s=tau,
+        initial_fpa_deg=f.initial.fpa_deg,
+    )
+    faults = tuple(
+        FaultSpec(**fault.model_dump(), index=i, source=source) for i, fault in enumerate(f.faults)
+    )
+    actuators = tuple(
+        sorted((s, ActuatorOverride(**ov.model_dump())) for s, ov in f.actuators.items())
+    )
+    turbulence = (
+        None
+        if f.turbulence is None or f.turbulence.kind == "none"
+        else TurbulenceSpec(**f.turbulence.model_dump())
+    )
     noise = f.noise.model_dump()
     scale = noise.pop("scale")
-    noise.update({name: noise[name] * scale for name in NOISE_SIGNALS})
-    scenario = Scenario(source=source, name=sc.name, verifies=sc.verifies, duration_s=sc.duration_s,
-                        expect=sc.expect, expect_reason=sc.reason, airframe=sc.airframe,
-                        timing=Timing(**f.timing.model_dump()), initial=Initial(**f.initial.model_dump()),
-                        controller=controller, reference=reference, faults=faults, actuators=actuators,
-                        turbulence=turbulence, noise=NoiseSpec(**noise),
-                        thresholds=tuple(f.thresholds.items()), overrides=applied, engine_lag_s=f.engine.lag_s,
-                        profile=profile)
-    _check_memory(scenario, _display("scenario.duration_s", overridden))
+    noise.update(
+        {name: noise[name] * scale for name in MEASURED_SIGNALS + ("along_track_accel_mps2",)}
+    )
+    scenario = Scenario(
+        source=source,
+        name=sc.name,
+        verifies=sc.verifies,
+        duration_s=sc.duration_s,
+        expect=sc.expect,
+        expect_reason=sc.reason,
+        airframe=sc.airframe,
+        timing=Timing(**f.timing.model_dump()),
+        initial=Initial(**f.initial.model_dump()),
+        controller=controller,
+        reference=reference,
+        faults=faults,
+        actuators=actuators,
+        turbulence=turbulence,
+        noise=NoiseSpec(**noise),
+        thresholds=tuple(f.thresholds.items()),
+        overrides=applied,
+        engine_lag_s=f.engine.lag_s,
+        profile=profile,
+    )
     return scenario
-
-def estimate_run_bytes(scenario):
-    """Memory a run of ``scenario`` needs at its peak (bytes), from the recorder layout of
-    ``cosim.sim.loop.fly`` (its signal names: :mod:`cosim.config.names`) and the merged table of ``cosim.runs.runner.fly_scenario``.
-
-    Every recorded value is a float64 (8 bytes). Per controller tick and per flight (three flights:
-    airframe, fault-free twin, closed-loop linear twin) the recorder row, the flight's table and the
-    table's working arrays; the airframe flight's lock-step replay holds a few arrays per plant frame;
-    the merged table gains the twins' columns, and writing it to parquet copies it once. Counted as
-    if all were alive at once, so it errs high.
-    """
-    rows = scenario.n_control_steps + 1
-    frames = scenario.n_control_steps * scenario.timing.plant_steps_per_control + 1
-    n, l = len(OBS_NAMES), 1          # the design's states and sliding channels (the paper's: 5, 1)
-    noisy, faulty = scenario.noise.enabled, bool(scenario.faults)
-    filtered = scenario.input_filter_hz is not None
-    adaptive = getattr(scenario.controller, "adaptive_rho", False)
-    n_out, n_cmd, n_meas = len(OUTPUT_NAMES), len(CMD_NAMES), len(MEAS_NAMES)
-    # Recorder: next.x_r/eps, ctrl commands, sigma, obs_d, v_l, plant, meas?, filt?, cmd?, rho?, fault.active.
-    recorder = 2 + n_cmd + l + n + l + n_out + (n_meas if noisy else 0) + (n_meas if filtered else 0) \
-        + (n_cmd if faulty else 0) + (1 if adaptive else 0) + 1
-    # Table: time, ref, plant, meas, filt?, cmd, ctrl commands and sigma, x_r, rho, fault, obs and
-    # obs.err per state, error_norm; its working arrays: the estimate twice, the true state, the error.
-    table = 2 + n_out + n_meas + (n_meas if filtered else 0) + n_cmd + n_cmd + l + 3 + 2 * n + 1
-    working = 4 * n
-    twin_signals = n_out + 1          # cosim.runs.runner.TWIN_SIGNALS: the outputs and sigma, per twin
-    merged = table + len(LINEAR_NAMES) + 2 * twin_signals
-    per_row = 3 * (recorder + table + working) + len(LINEAR_NAMES) + merged   # + merged: parquet copy
-    # Replay: the frame positions (3), the model states (4), its outputs and the modal filters' work.
-    per_frame = 3 + 4 + n_out + 2 * 4
-    return 8 * (rows * per_row + frames * per_frame)
-
-
-def physical_memory_bytes():
-    """The machine's physical memory (bytes), or None where the system does not say."""
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (AttributeError, OSError, ValueError):
-        return None
-
-
-def _check_memory(scenario, key):
-    """Refuse a run whose memory estimate exceeds RUN_MEMORY_FRACTION of the physical memory."""
-    total = physical_memory_bytes()
-    if total is None:
-        return
-    need = RUN_PROCESS_BYTES + estimate_run_bytes(scenario)
-    if need > RUN_MEMORY_FRACTION * total:
-        raise ScenarioError(scenario.source, key, f"a run of {scenario.duration_s:g} s at {scenario.timing.plant_rate_hz} Hz "
-                       f"needs about {need / 2**30:.3g} GiB, more than {RUN_MEMORY_FRACTION:.0%} of this "
-                       f"machine's {total / 2**30:.3g} GiB of memory; shorten the run")

@@ -11,19 +11,37 @@ _PATH_CHARS = re.compile(r"[.\[\]]")
 
 #: pydantic's type errors, as what the key must be.
 _MUST_BE = {
-    "float_type": "a number", "float_parsing": "a number", "int_type": "an integer",
-    "int_parsing": "an integer", "int_from_float": "an integer", "string_type": "a string",
-    "bool_type": "true or false", "bool_parsing": "true or false", "model_type": "a table",
-    "model_attributes_type": "a table", "dict_type": "a table", "list_type": "an array of tables",
+    "float_type": "a number",
+    "float_parsing": "a number",
+    "int_type": "an integer",
+    "int_parsing": "an integer",
+    "int_from_float": "an integer",
+    "string_type": "a string",
+    "bool_type": "true or false",
+    "bool_parsing": "true or false",
+    "model_type": "a table",
+    "model_attributes_type": "a table",
+    "dict_type": "a table",
+    "list_type": "an array of tables",
 }
-_COMPARE = {"greater_than": ("gt", ">"), "greater_than_equal": ("ge", ">="),
-            "less_than": ("lt", "<"), "less_than_equal": ("le", "<=")}
+_COMPARE = {
+    "greater_than": ("gt", ">"),
+    "greater_than_equal": ("ge", ">="),
+    "less_than": ("lt", "<"),
+    "less_than_equal": ("le", "<="),
+}
 
 
 def type_name(value):
     """A TOML value's type in words."""
-    return {dict: "a table", list: "an array", str: "a string", bool: "a boolean",
-            int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
+    return {
+        dict: "a table",
+        list: "an array",
+        str: "a string",
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+    }.get(type(value), type(value).__name__)
 
 
 #: Tables that are themselves a union on ``kind`` (their tag follows the table's name).
@@ -33,17 +51,19 @@ _UNION_TABLES = ("controller",)
 def dotted(loc, tags=frozenset()):
     """``("faults", 0, "runaway", "rate_deg_s")`` -> ``faults[0].rate_deg_s``.
 
-    A union's tag after a list index or a union table's name (``controller``), or any tag written ``<like this>`` (pydantic names the member
-    it tried), and the ``[key]`` marker
-    of a dict key are dropped; a key holding ``.`` or ``[`` is quoted (``parameters."a.b"``).
+    A union's tag after a list index or a union table's name (``controller``), or any tag written
+    ``<like this>`` (pydantic names the member it tried), and the ``[key]`` marker of a dict key are
+    dropped; a key holding ``.`` or ``[`` is quoted (``parameters."a.b"``).
     """
     out = ""
     previous = None
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part == "[key]" or (part in tags and (isinstance(previous, int) or part.startswith("<")
-                                                   or previous in _UNION_TABLES)):
+        elif part == "[key]" or (
+            part in tags
+            and (isinstance(previous, int) or part.startswith("<") or previous in _UNION_TABLES)
+        ):
             pass
         else:
             name = f'"{part}"' if _PATH_CHARS.search(part) else part
@@ -72,17 +92,22 @@ def first_error(exc, tags=frozenset(), unknown=None, fault_params=(), required=N
     kind, ctx, value = err["type"], err.get("ctx") or {}, err.get("input")
     if kind in ("union_tag_invalid", "union_tag_not_found"):
         loc += (ctx["discriminator"].strip("'"),)
-    if kind == "union_kind":              # a table chosen by a callable on its ``kind`` (default given)
+    if kind == "union_kind":  # a table chosen by a callable on its ``kind`` (default given)
         loc += ("kind",)
         given = value.get("kind") if isinstance(value, dict) else value
-        reason = (f"must be a string, not {type_name(given)}" if not isinstance(given, str)
-                  else f"must be one of {ctx['expected']}, not {given!r}")
+        reason = (
+            f"must be a string, not {type_name(given)}"
+            if not isinstance(given, str)
+            else f"must be one of {ctx['expected']}, not {given!r}"
+        )
         return dotted(loc, tags), reason
     key = dotted(loc, tags)
     if kind in ("missing", "too_short") and key in (required or {}):
         return key, required[key]
     parent = dotted(loc[:-2] if loc[-1:] == ("[key]",) else loc[:-1], tags)
-    return key, _reason(kind, ctx, value, loc, tags, (unknown or {}).get(parent), fault_params) or err["msg"]
+    return key, _reason(
+        kind, ctx, value, loc, tags, (unknown or {}).get(parent), fault_params
+    ) or err["msg"]
 
 
 def _reason(kind, ctx, value, loc, tags, unknown, fault_params):

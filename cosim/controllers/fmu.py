@@ -1,10 +1,11 @@
 """An FMI 2.0 or 3.0 co-simulation FMU flown as the controller (``kind = "fmu"``), through FMPy.
 
-The FMU is checked and mapped first (:func:`cosim.config.fmu_check.check_fmu_controller`, which
-returns the :class:`~cosim.config.fmu_check.FmuPlan` used here). An :class:`FmuController` extracts
-the FMU once into a temporary folder; each flight (:meth:`FmuController.new_context`) instantiates
-it, sets the scenario's parameters, initializes it with the first inputs and then steps it once per
-controller period: set inputs, ``doStep(t, 1 / rate_hz)``, get outputs (FMI's co-simulation cycle).
+The FMU is checked and mapped first (:func:`cosim.controllers.fmu_check.check_fmu_controller`, which
+returns the :class:`~cosim.controllers.fmu_check.FmuPlan` used here). An :class:`FmuController`
+extracts the FMU once into a temporary folder; each flight (:meth:`FmuController.new_context`)
+instantiates it, sets the scenario's parameters, initializes it with the first inputs and then steps
+it once per controller period: set inputs, ``doStep(t, 1 / rate_hz)``, get outputs (FMI's
+co-simulation cycle).
 
 Every instance is freed exactly once: by :meth:`FmuContext.close`, or when its context is
 garbage-collected unclosed (an instance that returned ``fmi*Fatal`` is abandoned instead: the
@@ -18,12 +19,13 @@ references and value buffers prepared once); the setup calls go through FMPy's w
 import collections
 import ctypes
 import itertools
-from math import isfinite
 import os
+import re
 import shutil
 import sys
 import tempfile
 import weakref
+from math import isfinite
 from pathlib import Path
 
 import fmpy
@@ -36,8 +38,12 @@ from cosim.infra.errors import ControllerFailure
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: The C type of the inputs' and outputs' values (fmi2Real, fmi3Float64, fmi3Float32).
 _CTYPES = {"Real": ctypes.c_double, "Float64": ctypes.c_double, "Float32": ctypes.c_float}
-_FMI2_SETTER = {"Real": "setReal", "Integer": "setInteger", "Enumeration": "setInteger",
-                "Boolean": "setBoolean"}
+_FMI2_SETTER = {
+    "Real": "setReal",
+    "Integer": "setInteger",
+    "Enumeration": "setInteger",
+    "Boolean": "setBoolean",
+}
 
 
 class FmuController:
@@ -55,7 +61,7 @@ class FmuController:
     fmu_path : Path
         The FMU file the plan was checked against.
     plan : FmuPlan
-        From :func:`cosim.config.fmu_check.check_fmu_controller`.
+        From :func:`cosim.controllers.fmu_check.check_fmu_controller`.
     rate_hz : int
         Controller rate (Hz); must be the rate the plan was checked for.
     parameters : dict
@@ -74,7 +80,9 @@ class FmuController:
 
     def __init__(self, fmu_path, plan, rate_hz, parameters):
         if int(rate_hz) != plan.rate_hz:
-            raise ValueError(f"the plan for {plan.fmu_name} was checked at {plan.rate_hz} Hz, not {rate_hz} Hz")
+            raise ValueError(
+                f"the plan for {plan.fmu_name} was checked at {plan.rate_hz} Hz, not {rate_hz} Hz"
+            )
         self.plan = plan
         self.rate_hz = int(rate_hz)
         self.input_names = tuple(plan.input_names)
@@ -96,7 +104,10 @@ class FmuController:
             raise RuntimeError(f"the controller for {self.plan.fmu_name} is closed")
         inputs0 = [float(x) for x in inputs0]
         if len(inputs0) != len(self.input_names):
-            raise ValueError(f"{len(inputs0)} initial inputs for the {len(self.input_names)} inputs {self.input_names}")
+            raise ValueError(
+                f"{len(inputs0)} initial inputs for the {len(self.input_names)} inputs "
+                f"{self.input_names}"
+            )
         context = FmuContext(self, inputs0, f"{self.plan.model_identifier}_{next(self._count)}")
         self._contexts.add(context)
         return context
@@ -129,12 +140,14 @@ class FmuContext:
         except ControllerFailure:
             self.close()
             raise
-        except Exception as exc:   # FMPy raises bare Exceptions (library load, instantiation)
-            if getattr(exc, "status", None) == 4:   # an FMICallException with fmi*Fatal
+        except Exception as exc:  # FMPy raises bare Exceptions (library load, instantiation)
+            if getattr(exc, "status", None) == 4:  # an FMICallException with fmi*Fatal
                 self._instance.state = "fatal"
             self.close()
-            raise ControllerFailure(f"FMU {self._name}: {_describe(exc, self._instance.messages)} "
-                                    "during initialization (t = 0 s)") from exc
+            raise ControllerFailure(
+                f"FMU {self._name}: {_describe(exc, self._instance.messages)} "
+                "during initialization (t = 0 s)"
+            ) from exc
         self._prepare(plan)
 
     def _prepare(self, plan):
@@ -152,10 +165,18 @@ class FmuContext:
         self._inputs = []
         for type_name, (vrs, positions) in groups.items():
             buf = (_CTYPES[type_name] * len(positions))()
-            args = (component, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), buf) + ((len(positions),) if fmi3 else ())
+            args = (component, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), buf) + (
+                (len(positions),) if fmi3 else ()
+            )
             whole = len(groups) == 1 and positions == list(range(len(positions)))
-            self._inputs.append((buf, None if whole else tuple(positions),
-                                 getattr(dll, f"fmi3Set{type_name}" if fmi3 else "fmi2SetReal"), args))
+            self._inputs.append(
+                (
+                    buf,
+                    None if whole else tuple(positions),
+                    getattr(dll, f"fmi3Set{type_name}" if fmi3 else "fmi2SetReal"),
+                    args,
+                )
+            )
         # Outputs: whole variables read per type; the commands picked from the buffers.
         self._outputs, picks = [], {}
         for type_name in dict.fromkeys(v.type for v in plan.outputs):
@@ -168,21 +189,27 @@ class FmuContext:
                 offset += v.size
             vrs = (ctypes.c_uint * len(members))(*(v.value_reference for _, v in members))
             args = (component, vrs, len(members), buf) + ((n,) if fmi3 else ())
-            self._outputs.append((getattr(dll, f"fmi3Get{type_name}" if fmi3 else "fmi2GetReal"), args))
+            self._outputs.append(
+                (getattr(dll, f"fmi3Get{type_name}" if fmi3 else "fmi2GetReal"), args)
+            )
         (self._b0, self._i0), (self._b1, self._i1), (self._b2, self._i2) = (
-            (picks[i][0], picks[i][1] + element) for i, element in plan.command_sources)
+            (picks[i][0], picks[i][1] + element) for i, element in plan.command_sources
+        )
         self._labels = plan.command_labels
         self._fmi3 = fmi3
         self._do_step = dll.fmi3DoStep if fmi3 else dll.fmi2DoStep
         self._terminate = ctypes.c_bool()
         # fmi3DoStep(noSetFMUStatePriorToCurrentPoint, eventHandlingNeeded, terminateSimulation,
         # earlyReturn, lastSuccessfulTime); fmi2DoStep(noSetFMUStatePriorToCurrentPoint).
-        self._step_tail = ((True, ctypes.c_bool(), self._terminate, ctypes.c_bool(), ctypes.c_double())
-                           if fmi3 else (1,))
+        self._step_tail = (
+            (True, ctypes.c_bool(), self._terminate, ctypes.c_bool(), ctypes.c_double())
+            if fmi3
+            else (1,)
+        )
 
     def step(self, t_s, inputs):
-        """Inputs at ``t_s`` (``input_names`` order) -> the 3 commands (``COMMAND_NAMES`` order) held
-        over ``[t_s, t_s + 1 / rate_hz)``: the FMU's outputs after its step from ``t_s``.
+        """Inputs at ``t_s`` (``input_names`` order) -> the 3 commands (``COMMAND_NAMES`` order)
+        held over ``[t_s, t_s + 1 / rate_hz)``: the FMU's outputs after its step from ``t_s``.
 
         Raises
         ------
@@ -204,17 +231,23 @@ class FmuContext:
         status = self._do_step(self._component, t_s, self._dt, *self._step_tail)
         if status > 1:
             self._fail(t_s, self._do_step.__name__, status)
-        if self._terminate.value:   # FMI 3.0: the FMU asks to end the simulation
+        if self._terminate.value:  # FMI 3.0: the FMU asks to end the simulation
             self._instance.state = "stopped"
-            raise ControllerFailure(f"FMU {self._name}: asked to end the simulation (fmi3DoStep "
-                                    f"terminateSimulation){_log_tail(self._instance.messages)} at t = {t_s:.6g} s")
+            raise ControllerFailure(
+                f"FMU {self._name}: asked to end the simulation (fmi3DoStep "
+                f"terminateSimulation){_log_tail(self._instance.messages)} at t = {t_s:.6g} s"
+            )
         for fn, args in self._outputs:
             status = fn(*args)
             if status > 1:
                 self._fail(t_s, fn.__name__, status)
         u = [self._b0[self._i0], self._b1[self._i1], self._b2[self._i2]]
         if not (isfinite(u[0]) and isfinite(u[1]) and isfinite(u[2])):
-            bad = ", ".join(f"{label} = {value!r}" for label, value in zip(self._labels, u) if not isfinite(value))
+            bad = ", ".join(
+                f"{label} = {value!r}"
+                for label, value in zip(self._labels, u)
+                if not isfinite(value)
+            )
             self._instance.state = "stopped"
             raise ControllerFailure(f"FMU {self._name}: non-finite output {bad} at t = {t_s:.6g} s")
         return u
@@ -222,15 +255,20 @@ class FmuContext:
     def _fail(self, t_s, function, status):
         inst = self._instance
         inst.state = "fatal" if status == 4 else "error" if status == 3 else "stopped"
-        raise ControllerFailure(f"FMU {self._name}: {function} returned {_STATUS[status] if status < 6 else status}"
-                                f"{_log_tail(inst.messages)} at t = {t_s:.6g} s")
+        raise ControllerFailure(
+            f"FMU {self._name}: {function} returned {_STATUS[status] if status < 6 else status}"
+            f"{_log_tail(inst.messages)} at t = {t_s:.6g} s"
+        )
 
     def _refuse_dead(self, t_s):
-        raise ControllerFailure(f"FMU {self._name}: stepped at t = {t_s:.6g} s after it "
-                                + ("was closed" if self._instance.state == "closed" else "failed"))
+        raise ControllerFailure(
+            f"FMU {self._name}: stepped at t = {t_s:.6g} s after it "
+            + ("was closed" if self._instance.state == "closed" else "failed")
+        )
 
     def close(self):
-        """Terminate and free the instance, once; safe after a failure (see :meth:`_Instance.free`)."""
+        """Terminate and free the instance, once; safe after a failure (see
+        :meth:`_Instance.free`)."""
         self._finalizer()
 
 
@@ -245,7 +283,7 @@ class _Instance:
 
     def __init__(self, plan, folder, instance_name):
         self.plan = plan
-        self.folder = folder        # the extracted files outlive every instance loaded from them
+        self.folder = folder  # the extracted files outlive every instance loaded from them
         self.instance_name = instance_name
         self.messages = collections.deque(maxlen=8)
         self.state = "new"
@@ -255,10 +293,14 @@ class _Instance:
 
     def start(self, parameters, inputs0):
         plan = self.plan
-        kwargs = dict(guid=plan.instantiation_token, unzipDirectory=str(self.folder.path),
-                      modelIdentifier=plan.model_identifier, instanceName=self.instance_name)
+        kwargs = dict(
+            guid=plan.instantiation_token,
+            unzipDirectory=str(self.folder.path),
+            modelIdentifier=plan.model_identifier,
+            instanceName=self.instance_name,
+        )
         cwd = os.getcwd()
-        try:   # FMPy changes into the binary's folder to load it and does not change back on failure
+        try:  # FMPy changes into the binary's folder to load it and does not change back on failure
             self.slave = (FMU2Slave if plan.fmi_version == "2.0" else FMU3Slave)(**kwargs)
         finally:
             os.chdir(cwd)
@@ -292,7 +334,7 @@ class _Instance:
         slave.instantiate(callbacks=callbacks, loggingOn=True)
         self.state = "instantiated"
         slave.setupExperiment(startTime=0.0)
-        for var, values in parameters:   # FMI 2.0 variables are scalars: one value each
+        for var, values in parameters:  # FMI 2.0 variables are scalars: one value each
             getattr(slave, _FMI2_SETTER[var.type])([var.value_reference], values)
         slave.enterInitializationMode()
         self._set_inputs0(inputs0, lambda vrs, values, type_name: slave.setReal(vrs, values))
@@ -316,13 +358,15 @@ class _Instance:
             if var.causality != "structuralParameter":
                 _set3(slave, var, values)
         slave.enterInitializationMode(startTime=0.0)
-        self._set_inputs0(inputs0, lambda vrs, values, type_name: getattr(slave, "set" + type_name)(vrs, values))
+        self._set_inputs0(
+            inputs0, lambda vrs, values, type_name: getattr(slave, "set" + type_name)(vrs, values)
+        )
         slave.exitInitializationMode()
 
     def _set_inputs0(self, inputs0, setter):
         position = 0
         for var in self.plan.inputs:
-            setter([var.value_reference], inputs0[position:position + var.size], var.type)
+            setter([var.value_reference], inputs0[position : position + var.size], var.type)
             position += var.size
 
     def free(self):
@@ -332,16 +376,16 @@ class _Instance:
         try:
             if slave is None or state in ("closed", "fatal"):
                 return
-            if state == "new":          # loaded, never instantiated
+            if state == "new":  # loaded, never instantiated
                 slave.freeLibrary()
                 return
             if state in ("running", "stopped"):
                 try:
                     slave.terminate()
-                except Exception:   # a failing terminate must not keep the instance from being freed
+                except Exception:  # a failing terminate must not keep the instance from being freed
                     pass
             try:
-                slave.freeInstance()   # fmi*FreeInstance, then unloads the library
+                slave.freeInstance()  # fmi*FreeInstance, then unloads the library
             except Exception:
                 pass
         finally:
@@ -367,13 +411,22 @@ def _flat_parameters(plan, parameters):
     """``[(FmuVariable, flat values)]`` in the plan's order, converted to the variable's type."""
     specs = plan.parameter_by_name
     if set(parameters) != set(specs):
-        raise ValueError(f"parameters {sorted(parameters)} are not the ones the plan was checked with: {sorted(specs)}")
+        raise ValueError(
+            f"parameters {sorted(parameters)} are not the ones the plan was checked with: "
+            f"{sorted(specs)}"
+        )
     out = []
     for name, var in zip(plan.parameter_keys, plan.parameters):
         flat = _flatten(parameters[name])
         if len(flat) != var.size:
             raise ValueError(f"parameter {name!r}: {len(flat)} values for shape {var.shape}")
-        cast = float if var.type in ("Real", "Float64", "Float32") else bool if var.type == "Boolean" else int
+        cast = (
+            float
+            if var.type in ("Real", "Float64", "Float32")
+            else bool
+            if var.type == "Boolean"
+            else int
+        )
         out.append((var, [cast(x) for x in flat]))
     return out
 
@@ -385,11 +438,14 @@ def _flatten(value):
 
 
 def _log_tail(messages):
-    """The FMU's last (up to 3) log messages of the worst status logged, as ``" (FMU log: ...)"``."""
+    """The FMU's last (up to 3) log messages of the worst status logged, as ``" (FMU log:
+    ...)"``."""
     if not messages:
         return ""
     worst = max(status for status, _ in messages)
-    picked = [" ".join(text.split()) for status, text in messages if status == worst and text.strip()][-3:]
+    picked = [
+        " ".join(text.split()) for status, text in messages if status == worst and text.strip()
+    ][-3:]
     return f" (FMU log: {' | '.join(picked)[:500]})" if picked else ""
 
 
@@ -419,7 +475,7 @@ class _Fmi2Log:
         text = (message or b"").decode("utf-8", "replace")
         if queue is not None:
             queue.append((status, text))
-        else:   # an instance someone else made through FMPy's default callbacks: print as FMPy does
+        else:  # an instance someone else made through FMPy's default callbacks: print as FMPy does
             print(f"[{_STATUS[status] if 0 <= status < 6 else status}] {text}")
 
     logger = fmi2CallbackLoggerTYPE(_log)
@@ -441,11 +497,44 @@ class _Fmi2Log:
         addLoggerProxy(ctypes.byref(callbacks))
 
 
+def _extraction_prefix(pid=None):
+    """``cosim_fmu_<host>-<pid>_``: an extraction folder names the process that owns it."""
+    from cosim.infra.outputs import _host_tag
+
+    return f"cosim_fmu_{_host_tag()}-{os.getpid() if pid is None else pid}_"
+
+
+_EXTRACTION_RE = re.compile(r"^cosim_fmu_(?P<host>[A-Za-z0-9_-]+)-(?P<pid>\d+)_[A-Za-z0-9_]+$")
+
+
+def sweep_dead_extractions(folder=None):
+    """Remove the FMU extraction folders in ``folder`` (default: the temporary directory) whose
+    owner process (on this host) is dead: a run ended by SIGKILL, a segfault or ``os._exit``
+    cannot remove its own, so the next FMU run does. Returns the names removed."""
+    from cosim.infra.outputs import _writer_dead
+
+    folder = Path(folder or tempfile.gettempdir())
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _EXTRACTION_RE.match(entry.name)
+        if m is None or not entry.is_dir(follow_symlinks=False):
+            continue
+        if _writer_dead(m["host"], int(m["pid"])):
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed.append(entry.name)
+    return removed
+
+
 class _ExtractedFmu:
     """The FMU extracted into a temporary folder, removed by :meth:`remove` or on collection."""
 
     def __init__(self, fmu_path):
-        self.path = Path(tempfile.mkdtemp(prefix="cosim_fmu_"))
+        sweep_dead_extractions()
+        self.path = Path(tempfile.mkdtemp(prefix=_extraction_prefix()))
         self._finalizer = weakref.finalize(self, shutil.rmtree, str(self.path), ignore_errors=True)
         try:
             fmpy.extract(str(fmu_path), str(self.path))

@@ -1,44 +1,120 @@
-"""Build the controller a scenario's ``[controller]`` spec asks for (one function per kind).
+"""Load, check and build the controller a scenario's ``[controller]`` spec asks for.
+
+:func:`prepare_controller` loads what a kind refers to once (an FMU's check plan, a user's class
+constructed) into a :class:`ControllerRecipe`; its :meth:`~ControllerRecipe.build` makes the
+controller about a trim, as often as the flights need.
 
 Every kind comes out as a :class:`~cosim.controllers.protocol.Controller` speaking absolute values:
 the paper's law and the state-space kind fold the trim into their matrices; a user's class and an
 FMU that speak deviations are wrapped in :class:`~cosim.controllers.signals.DeviationController`.
 """
 
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim.config.fields import DEFAULT_AIRSPEED_FILTER_TAU_S
+from cosim.controllers.protocol import SIGNAL_NAMES
 from cosim.controllers.signals import DeviationController
-from cosim.infra.errors import ControllerFailure
+from cosim.infra.errors import ControllerFailure, ScenarioError
+from cosim.infra.user_code import load_object
 
 
-def build_controller(spec, design, trim, rate_hz, vtas_ref_mps=None):
-    """The controller of ``spec`` (a spec of :mod:`cosim.config.controller_specs`), sampled at
-    ``rate_hz`` (Hz) about ``trim``; ``design`` is the paper's design (its law reads it)."""
+@dataclass(frozen=True)
+class ControllerRecipe:
+    """A scenario's controller, loaded and checked once: what :meth:`build` needs for any trim.
+
+    Attributes
+    ----------
+    spec : a spec of :mod:`cosim.config.controller_specs`
+    design : dict
+        The paper's design arrays (its law reads them; other kinds ignore them).
+    rate_hz : int
+        The controller rate (Hz).
+    input_names : tuple of str
+        The signals the controller reads, in its order (known before it is built).
+    fmu_plan : FmuPlan or None
+        The FMU kind's checked plan (:func:`cosim.controllers.fmu_check.check_fmu_controller`).
+    user_object : object or None
+        The python kind's instance, constructed once (``Class(rate_hz=..., **options)``).
+    """
+
+    spec: object
+    design: dict
+    rate_hz: int
+    input_names: tuple
+    fmu_plan: object = None
+    user_object: object = None
+
+    def build(self, trim, vtas_ref_mps=None):
+        """The controller (a :class:`~cosim.controllers.protocol.Controller`) about ``trim``."""
+        spec, rate_hz = self.spec, self.rate_hz
+        if spec.kind == "ism_uio":
+            from cosim.controllers.ism_uio import IsmUioController
+
+            # rho_authority: the assembly has put the sized rho in spec.rho; adaptive, it is the
+            # cap.
+            capped = spec.adaptive_rho and getattr(spec, "rho_authority", None) is not None
+            return IsmUioController.from_design(
+                self.design,
+                trim,
+                rate_hz,
+                rho=spec.rho,
+                delta=spec.delta,
+                mode=spec.mode,
+                vtas_ref_mps=vtas_ref_mps,
+                rho_max=spec.rho if capped else None,
+            )
+        if spec.kind == "statespace":
+            from cosim.controllers.statespace import StateSpaceController
+
+            return StateSpaceController.from_spec(spec, trim, rate_hz)
+        if spec.kind == "python":
+            inner = UserController(self.user_object, spec.class_ref)
+        else:
+            from cosim.controllers.fmu import FmuController
+
+            inner = FmuController(
+                Path(spec.fmu_path), self.fmu_plan, int(rate_hz), spec.parameter_map()
+            )
+        return DeviationController(inner, trim) if spec.signals == "deviation" else inner
+
+
+def prepare_controller(spec, design, rate_hz, source=""):
+    """Load and check the controller ``spec`` asks for, once (``source``: the scenario file, for
+    errors): the FMU checked against its mapping, the user's class imported and constructed.
+
+    Raises ScenarioError when it cannot fly.
+    """
+    rate_hz = int(rate_hz)
     if spec.kind == "ism_uio":
-        from cosim.controllers.ism_uio import Controller
+        from cosim.controllers.ism_uio import IsmUioController
 
-        mode = "adaptive" if spec.adaptive_rho else ("linear" if spec.rho == 0.0 else "fixed")
-        return Controller.from_design(design, trim, rate_hz, rho=spec.rho, delta=spec.delta, mode=mode,
-                                      vtas_ref_mps=vtas_ref_mps)
+        return ControllerRecipe(spec, design, rate_hz, tuple(IsmUioController.input_names))
     if spec.kind == "statespace":
-        from cosim.controllers.statespace import StateSpaceController
-
-        return StateSpaceController.from_spec(spec, trim, rate_hz)
+        return ControllerRecipe(spec, design, rate_hz, tuple(spec.inputs))
     if spec.kind == "python":
-        from cosim.config.controller_specs import load_object
+        obj = load_user_class(spec, str(source), rate_hz)
+        return ControllerRecipe(spec, design, rate_hz, tuple(obj.input_names), user_object=obj)
+    if spec.kind == "fmu":
+        from cosim.controllers.fmu_check import check_fmu_controller
 
-        cls = load_object(spec.class_ref, spec.source_dir, spec.class_ref, "controller.class")
-        inner = UserController(cls(rate_hz=int(rate_hz), **spec.option_map()), spec.class_ref)
-    elif spec.kind == "fmu":
-        from pathlib import Path
+        plan = check_fmu_controller(
+            str(source),
+            Path(spec.fmu_path),
+            spec.input_map(),
+            spec.output_map(),
+            spec.parameter_map(),
+            rate_hz,
+        )
+        return ControllerRecipe(spec, design, rate_hz, tuple(plan.input_names), fmu_plan=plan)
+    raise ValueError(f"unknown controller kind {spec.kind!r}")
 
-        from cosim.config.fmu_check import check_fmu_controller
-        from cosim.controllers.fmu import FmuController
 
-        plan = check_fmu_controller(spec.fmu_path, Path(spec.fmu_path), spec.input_map(), spec.output_map(),
-                                    spec.parameter_map(), int(rate_hz))
-        inner = FmuController(Path(spec.fmu_path), plan, int(rate_hz), spec.parameter_map())
-    else:
-        raise ValueError(f"unknown controller kind {spec.kind!r}")
-    return DeviationController(inner, trim) if spec.signals == "deviation" else inner
+def build_controller(spec, design, trim, rate_hz, vtas_ref_mps=None, source=""):
+    """The controller of ``spec`` sampled at ``rate_hz`` (Hz) about ``trim``, loaded and built in
+    one go (:func:`prepare_controller`, then :meth:`ControllerRecipe.build`)."""
+    recipe = prepare_controller(spec, design, rate_hz, source)
+    return recipe.build(trim, vtas_ref_mps=vtas_ref_mps)
 
 
 class UserController:
@@ -55,8 +131,10 @@ class UserController:
     def new_context(self, inputs0):
         try:
             return _UserContext(self.obj.new_context(list(inputs0)), self.name)
-        except Exception as exc:          # a user's code
-            raise ControllerFailure(f"{self.name}.new_context raised {type(exc).__name__}: {exc}") from exc
+        except Exception as exc:  # a user's code
+            raise ControllerFailure(
+                f"{self.name}.new_context raised {type(exc).__name__}: {exc}"
+            ) from exc
 
 
 class _UserContext:
@@ -68,7 +146,7 @@ class _UserContext:
     def step(self, t_s, inputs):
         try:
             return list(self.inner.step(t_s, inputs))
-        except Exception as exc:          # a user's code
+        except Exception as exc:  # a user's code
             raise ControllerFailure(f"{self.name} step raised {type(exc).__name__}: {exc}") from exc
 
     def close(self):
@@ -79,25 +157,109 @@ class _UserContext:
 
 def describe(controller, spec):
     """What the manifest says of the controller flown (JSON-ready)."""
-    info = {"kind": spec.kind, "rate_hz": int(controller.rate_hz), "inputs": list(controller.input_names),
-            "diagnostics": list(getattr(controller, "diagnostic_names", ()))}
+    info = {
+        "kind": spec.kind,
+        "rate_hz": int(controller.rate_hz),
+        "inputs": list(controller.input_names),
+        "diagnostics": list(getattr(controller, "diagnostic_names", ())),
+    }
     if spec.kind == "ism_uio":
-        info.update(mode=controller.mode, rho=controller.rho, delta=controller.delta,
-                    discretization="exact zero-order hold on measurements and reference (expm)")
+        info.update(
+            mode=controller.mode,
+            rho=controller.rho,
+            delta=controller.delta,
+            discretization="exact zero-order hold on measurements and reference (expm)",
+        )
     else:
         info["signals"] = spec.signals
     if spec.kind == "statespace":
-        info["discretization"] = ("exact zero-order hold on the inputs (expm)" if spec.dt_s is None
-                                  else f"discrete system, dt = {spec.dt_s:g} s")
+        info["discretization"] = (
+            "exact zero-order hold on the inputs (expm)"
+            if spec.dt_s is None
+            else f"discrete system, dt = {spec.dt_s:g} s"
+        )
     if spec.kind == "fmu":
         info.update(fmu=spec.fmu_path, sha256=spec.sha256)
     if spec.kind == "python":
         info["class"] = spec.class_ref
+    if getattr(spec, "airspeed", None) == "complementary":
+        info["airspeed"] = {
+            "source": "complementary filter: air data below 1/tau, inertial along-track "
+            "acceleration above (cosim/sim/loop.py _airspeed_filter); recorded as filt.vtas_mps",
+            "tau_s": spec.airspeed_filter_tau_s or DEFAULT_AIRSPEED_FILTER_TAU_S,
+        }
+    if getattr(spec, "rho_authority", None) is not None:
+        info["rho_authority"] = {
+            "fraction": spec.rho_authority,
+            "note": "rho (or the adaptive rho's cap) is this fraction of the largest rho whose "
+            "sliding term alone keeps every surface within its travel from trim",
+        }
     cutoff_hz = getattr(spec, "input_filter_hz", None)
-    if cutoff_hz is not None:        # the loop's filter on the measured inputs (cosim/sim/loop.py)
+    if cutoff_hz is not None:  # the loop's filter on the measured inputs (cosim/sim/loop.py)
         signals = getattr(spec, "input_filter_signals", None)
-        info["input_filter"] = {"cutoff_hz": cutoff_hz,
-                                "signals": "every measured input" if signals is None else list(signals),
-                                "form": "first order, y_f[k] = a y_f[k-1] + (1 - a) y[k], a = exp(-2 pi f_c / rate_hz); "
-                                        "recorded as filt.*"}
+        info["input_filter"] = {
+            "cutoff_hz": cutoff_hz,
+            "signals": "every measured input" if signals is None else list(signals),
+            "form": "first order, y_f[k] = a y_f[k-1] + (1 - a) y[k], "
+            "a = exp(-2 pi f_c / rate_hz); recorded as filt.*",
+        }
     return info
+
+
+# ----------------------------------------------------------------------------------------------
+# python
+
+
+def load_user_class(spec, source, rate_hz):
+    """Import and construct the user's class once; refuse what cannot fly. Returns the instance."""
+    cls = load_object(spec.class_ref, spec.source_dir, source, "controller.class")
+    if not isinstance(cls, type):
+        raise ScenarioError(source, "controller.class", f"{spec.class_ref} is not a class")
+    try:
+        obj = cls(rate_hz=rate_hz, **spec.option_map())
+    except Exception as exc:  # a user's constructor
+        raise ScenarioError(
+            source,
+            "controller.options",
+            f"{spec.class_ref}(rate_hz={rate_hz}, **options) raised {type(exc).__name__}: {exc}",
+        ) from None
+    missing = [a for a in ("rate_hz", "input_names", "new_context") if not hasattr(obj, a)]
+    if missing:
+        raise ScenarioError(
+            source,
+            "controller.class",
+            f"{spec.class_ref} does not implement the Controller "
+            f"protocol: no {', '.join(missing)} (see cosim/controllers/protocol.py)",
+        )
+    if isinstance(obj.rate_hz, bool) or not isinstance(obj.rate_hz, (int, float)):
+        raise ScenarioError(
+            source,
+            "controller.class",
+            f"{spec.class_ref}.rate_hz is {obj.rate_hz!r}, not a number of Hz",
+        )
+    if obj.rate_hz != rate_hz:
+        raise ScenarioError(
+            source,
+            "controller.class",
+            f"{spec.class_ref} runs at {obj.rate_hz} Hz; the "
+            f"scenario's controller rate is {rate_hz} Hz",
+        )
+    names = list(obj.input_names)
+    bad = [n for n in names if n not in SIGNAL_NAMES]
+    if bad or len(set(names)) != len(names):
+        raise ScenarioError(
+            source,
+            "controller.class",
+            f"{spec.class_ref}.input_names must be distinct "
+            f"signals of {', '.join(SIGNAL_NAMES)}; got {names}",
+        )
+    diag = list(getattr(obj, "diagnostic_names", ()))
+    if not all(isinstance(d, str) and d.isidentifier() for d in diag) or len(set(diag)) != len(
+        diag
+    ):
+        raise ScenarioError(
+            source,
+            "controller.class",
+            f"{spec.class_ref}.diagnostic_names must be distinct identifiers; got {diag}",
+        )
+    return obj

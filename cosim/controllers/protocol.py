@@ -19,15 +19,11 @@ from typing import Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-#: What a controller may read, by name: measured outputs (each with its own optional noise), the
-#: references, and the tracking errors ``fpa_error_rad = fpa_ref - fpa``, ``vtas_error_mps =
-#: vtas_ref - vtas`` (of the measured values).
-SIGNAL_NAMES = ("q_rad_s", "vtas_mps", "alpha_rad", "theta_rad", "fpa_rad", "altitude_m",
-                "fpa_ref_rad", "vtas_ref_mps", "fpa_error_rad", "vtas_error_mps")
-#: The measured ones (plant outputs of the same name, plus noise).
-MEASURED_SIGNALS = SIGNAL_NAMES[:6]
-#: What every controller returns, in this order (the plants' INPUT_NAMES).
-COMMAND_NAMES = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
+from cosim.config.names import (  # noqa: F401  (the contract's names, defined once there)
+    COMMAND_NAMES,
+    MEASURED_SIGNALS,
+    SIGNAL_NAMES,
+)
 
 
 @runtime_checkable
@@ -67,7 +63,7 @@ class ZeroCopyController(Controller, Protocol):
 
     The result vector a step fills is laid out as ``lead`` entries the loop does not record, then
     the groups of :attr:`record_groups` in order, the first being the commands (``ctrl``, the
-    loop's CMD_NAMES).
+    loop's COMMAND_COLUMNS).
     """
 
     @property

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.controllers.protocol import COMMAND_NAMES, SIGNAL_NAMES
+from cosim.infra.errors import ControllerFailure
 
 SIGNAL_CONVENTIONS = ("deviation", "absolute")
 
@@ -24,13 +25,23 @@ def input_offsets(input_names, trim, vtas_ref_mps=None):
     tracking errors are deviations already (offset 0). ``vtas_ref_mps`` is unused: the airspeed
     reference's deviation is from trim airspeed whatever the command.
     """
-    trim_of = {"q_rad_s": 0.0, "vtas_mps": trim.vtas_mps, "alpha_rad": trim.alpha_rad,
-               "theta_rad": trim.theta_rad, "fpa_rad": trim.fpa_rad, "altitude_m": trim.altitude_m,
-               "fpa_ref_rad": trim.fpa_rad, "vtas_ref_mps": trim.vtas_mps,
-               "fpa_error_rad": 0.0, "vtas_error_mps": 0.0}
+    trim_of = {
+        "q_rad_s": 0.0,
+        "vtas_mps": trim.vtas_mps,
+        "alpha_rad": trim.alpha_rad,
+        "theta_rad": trim.theta_rad,
+        "fpa_rad": trim.fpa_rad,
+        "altitude_m": trim.altitude_m,
+        "fpa_ref_rad": trim.fpa_rad,
+        "vtas_ref_mps": trim.vtas_mps,
+        "fpa_error_rad": 0.0,
+        "vtas_error_mps": 0.0,
+    }
     unknown = [name for name in input_names if name not in SIGNAL_NAMES]
     if unknown:
-        raise ValueError(f"unknown controller input signal(s) {unknown}; known: {', '.join(SIGNAL_NAMES)}")
+        raise ValueError(
+            f"unknown controller input signal(s) {unknown}; known: {', '.join(SIGNAL_NAMES)}"
+        )
     return np.array([float(trim_of[name]) for name in input_names])
 
 
@@ -72,11 +83,20 @@ class _DeviationContext:
         self.inner, self.x_off, self.u_off = inner, x_off, u_off
 
     def step(self, t_s, inputs):
-        out = list(self.inner.step(t_s, [v - o for v, o in zip(inputs, self.x_off)]))
-        if len(out) >= len(COMMAND_NAMES):
-            for i, o in enumerate(self.u_off):
-                out[i] = out[i] + o
-        return out            # a short result is the loop's to refuse, with the controller named
+        res = self.inner.step(t_s, [v - o for v, o in zip(inputs, self.x_off)])
+        try:
+            if isinstance(res, (str, bytes, dict)):  # iterable, but not a row of numbers
+                raise TypeError(f"a {type(res).__name__}")
+            out = list(res)
+            if len(out) >= len(COMMAND_NAMES):
+                for i, o in enumerate(self.u_off):
+                    out[i] = out[i] + o
+        except TypeError as exc:  # None, a nested list, a string: a failed flight, data kept
+            raise ControllerFailure(
+                f"the controller's step returned {res!r:.80}, not a list of numbers "
+                f"(3 commands, deviations from trim, then its diagnostics): {exc}"
+            ) from None
+        return out  # a short result is the loop's to refuse, with the controller named
 
     def close(self):
         close = getattr(self.inner, "close", None)

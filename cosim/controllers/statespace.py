@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.config.names import CMD_NAMES
+from cosim.config.names import COMMAND_COLUMNS
 from cosim.controllers.protocol import COMMAND_NAMES
 from cosim.controllers.signals import DeviationController, command_offsets, input_offsets
 from cosim.infra.discretize import zoh
@@ -35,21 +35,36 @@ class StateSpaceController:
     diagnostic_names: tuple = ()
 
     @classmethod
-    def from_matrices(cls, A, B, C, D, *, dt_s, rate_hz, input_names, output_names, trim=None,
-                      signals="deviation", x0=None):
-        """Sample ``(A, B, C, D)`` at ``rate_hz`` (``dt_s`` None: continuous, else discrete with that
-        period, which must be ``1/rate_hz``). ``output_names`` are the commands in the order of C's
-        rows; ``signals = "deviation"`` (the system's inputs and outputs are deviations from
+    def from_matrices(
+        cls,
+        A,
+        B,
+        C,
+        D,
+        *,
+        dt_s,
+        rate_hz,
+        input_names,
+        output_names,
+        trim=None,
+        signals="deviation",
+        x0=None,
+    ):
+        """Sample ``(A, B, C, D)`` at ``rate_hz`` (``dt_s`` None: continuous, else discrete with
+        that period, which must be ``1/rate_hz``). ``output_names`` are the commands in the order of
+        C's rows; ``signals = "deviation"`` (the system's inputs and outputs are deviations from
         ``trim``) or ``"absolute"``."""
         A, B, C, D = (np.asarray(v, dtype=float) for v in (A, B, C, D))
-        nx, m = int(round(np.sqrt(A.size))), len(input_names)      # A is nx x nx (0 x 0: a static gain)
+        nx, m = int(round(np.sqrt(A.size))), len(input_names)  # A is nx x nx (0 x 0: a static gain)
         A, B, C, D = A.reshape(nx, nx), B.reshape(nx, m), C.reshape(3, nx), D.reshape(3, m)
         period = 1.0 / int(rate_hz)
         if dt_s is None:
             Phi, Gam = zoh(A, B, period) if nx else (A, B)
         else:
             if not np.isclose(dt_s, period, rtol=1e-9, atol=0.0):
-                raise ValueError(f"discrete system dt {dt_s} s is not the controller period {period} s")
+                raise ValueError(
+                    f"discrete system dt {dt_s} s is not the controller period {period} s"
+                )
             Phi, Gam = A, B
         order = [list(output_names).index(name) for name in COMMAND_NAMES]
         C, D = C[order], D[order]
@@ -60,9 +75,9 @@ class StateSpaceController:
         else:
             x_off, u_off = np.zeros(m), np.zeros(3)
         M = np.zeros((3 + nx, nx + m + 1))
-        M[:3, :nx], M[:3, nx:nx + m] = C, D
+        M[:3, :nx], M[:3, nx : nx + m] = C, D
         M[:3, -1] = u_off - D @ x_off
-        M[3:, :nx], M[3:, nx:nx + m] = Phi, Gam
+        M[3:, :nx], M[3:, nx : nx + m] = Phi, Gam
         M[3:, -1] = -Gam @ x_off
         M.setflags(write=False)
         x0 = np.zeros(nx) if x0 is None else np.asarray(x0, dtype=float).reshape(nx)
@@ -73,9 +88,19 @@ class StateSpaceController:
         """The controller of a :class:`cosim.config.controller_specs.StateSpaceSpec`."""
         if spec.nonlinear is not None:
             return NonlinearController.from_spec(spec, trim, rate_hz)
-        return cls.from_matrices(spec.A, spec.B, spec.C, spec.D, dt_s=spec.dt_s, rate_hz=rate_hz,
-                                 input_names=spec.inputs, output_names=spec.outputs, trim=trim,
-                                 signals=spec.signals, x0=spec.x0)
+        return cls.from_matrices(
+            spec.A,
+            spec.B,
+            spec.C,
+            spec.D,
+            dt_s=spec.dt_s,
+            rate_hz=rate_hz,
+            input_names=spec.inputs,
+            output_names=spec.outputs,
+            trim=trim,
+            signals=spec.signals,
+            x0=spec.x0,
+        )
 
     def new_context(self, inputs0):
         """A fresh flight at the initial state ``x0`` (tick 0's inputs enter its first step)."""
@@ -88,8 +113,12 @@ class StateSpaceController:
 
     @property
     def record_groups(self):
-        """The result ``[commands, x_next]`` as the loop records it (the state as a working column)."""
-        return (("ctrl", CMD_NAMES, False), ("ss_next", tuple(f"x{i}" for i in range(self.nx)), True))
+        """The result ``[commands, x_next]`` as the loop records it (the state as a working
+        column)."""
+        return (
+            ("ctrl", COMMAND_COLUMNS, False),
+            ("ss_next", tuple(f"x{i}" for i in range(self.nx)), True),
+        )
 
     @property
     def result_size(self):
@@ -103,7 +132,7 @@ class StateSpaceController:
     def stepper(self, context):
         """``step(*inputs) -> commands`` (absolute, as floats) advancing ``context`` in place."""
         w, res, nx, m, dot = context.w, context.res, context.nx, context.m, context.dot
-        w_in, w_x, res_x, res_u = w[nx:nx + m], w[:nx], res[3:], res[:3]
+        w_in, w_x, res_x, res_u = w[nx : nx + m], w[:nx], res[3:], res[:3]
 
         def step(*inputs):
             w_in[:] = inputs
@@ -133,7 +162,7 @@ class _Context:
 
     def step(self, t_s, inputs):
         w, res, nx = self.w, self.res, self.nx
-        w[nx:nx + self.m] = inputs
+        w[nx : nx + self.m] = inputs
         self.dot(w, res)
         w[:nx] = res[3:]
         return res[:3].tolist()
@@ -157,12 +186,17 @@ class NonlinearController:
 
     @classmethod
     def from_spec(cls, spec, trim, rate_hz):
-        from cosim.config.controller_specs import load_object
+        from cosim.infra.user_code import load_object
 
         system = load_object(spec.nonlinear, spec.source_dir, spec.nonlinear, "controller.system")()
         order = tuple(list(spec.outputs).index(name) for name in COMMAND_NAMES)
-        inner = cls(rate_hz=int(rate_hz), input_names=tuple(spec.inputs), system=system, order=order,
-                    x0=np.asarray(spec.x0, dtype=float))
+        inner = cls(
+            rate_hz=int(rate_hz),
+            input_names=tuple(spec.inputs),
+            system=system,
+            order=order,
+            x0=np.asarray(spec.x0, dtype=float),
+        )
         return DeviationController(inner, trim) if spec.signals == "deviation" else inner
 
     def new_context(self, inputs0):
@@ -183,8 +217,13 @@ class _NonlinearContext:
         if sys_.isdtime(strict=True):
             self.x = np.asarray(sys_.dynamics(t_s, x, u), dtype=float).reshape(-1)
         elif x.size:
-            sol = solve_ivp(lambda t, xx: sys_.dynamics(t, xx, u), (t_s, t_s + self.dt), x,
-                            rtol=1e-8, atol=1e-10)
+            sol = solve_ivp(
+                lambda t, xx: sys_.dynamics(t, xx, u),
+                (t_s, t_s + self.dt),
+                x,
+                rtol=1e-8,
+                atol=1e-10,
+            )
             self.x = sol.y[:, -1]
         return [float(y[i]) for i in self.ctrl.order]
 

@@ -1,11 +1,12 @@
 """Exact zero-order-hold discretization, the one used by the controller, the linear plant and the
 reference prefilter.
 
-``scipy.signal.cont2discrete(..., method="zoh")`` does it: the matrix exponential of the augmented
-matrix ``[[A, B], [0, 0]] * dt``, whose top blocks are ``Phi = e^{A dt}`` and
-``Gam = int_0^dt e^{A s} ds B``. It evaluates ``scipy.linalg.expm`` of the same matrix as the three
-hand-written copies it replaces did, so the discretized matrices, and every time series flown
-with them, are the same to the last bit (checked over every shipped scenario).
+The matrix exponential of the augmented matrix ``[[A, B], [0, 0]] * dt`` (``scipy.linalg.expm``),
+whose top blocks are ``Phi = e^{A dt}`` and ``Gam = int_0^dt e^{A s} ds B``: the same matrix and
+the same ``expm`` as ``scipy.signal.cont2discrete(..., method="zoh")``, which this used until
+issue 22 (importing ``scipy.signal`` costs 1-1.7 s, more than a flight), so the discretized
+matrices, and every time series flown with them, are the same to the last bit
+(``tests/test_spectral.py`` compares the two; every shipped scenario was checked).
 """
 
 import numpy as np
@@ -28,10 +29,11 @@ def zoh(a, b, dt_s):
     (Phi, Gam) : ndarray (n, n), ndarray (n, m)
         ``x[k+1] = Phi x[k] + Gam u[k]``.
     """
-    from scipy.signal import cont2discrete
+    import scipy.linalg
 
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     n, m = b.shape
-    phi, gam, _, _, _ = cont2discrete((a, b, np.zeros((0, n)), np.zeros((0, m))), dt_s, method="zoh")
-    return phi, gam
+    augmented = np.vstack((np.hstack((a, b)), np.zeros((m, n + m))))
+    exp = scipy.linalg.expm(dt_s * augmented)[:n, :]
+    return exp[:, :n], exp[:, n:]

@@ -46,5 +46,6 @@ class Outcome:
         return self.status is RunStatus.OK
 
     def as_dict(self):
-        """``{"status", "reason", "time_s"}`` with plain values, as in metrics.json and manifest.json."""
+        """``{"status", "reason", "time_s"}`` with plain values, as in metrics.json and
+        manifest.json."""
         return {"status": self.status.value, "reason": self.reason, "time_s": self.time_s}

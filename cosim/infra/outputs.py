@@ -1,6 +1,7 @@
 """Atomic output: files and folders appear complete or not at all, and never at a user's expense.
 
-The rule for an output folder (``--out`` of ``run``, ``nightly``, ``campaign``; :func:`check_output_dir`):
+The rule for an output folder (``--out`` of ``run``, ``nightly``, ``campaign``;
+:func:`check_output_dir`):
 
 - a missing path or an empty folder is used;
 - a folder that is a previous output of the same kind of the harness is replaced (a run folder) or
@@ -10,8 +11,8 @@ The rule for an output folder (``--out`` of ``run``, ``nightly``, ``campaign``; 
   into the folder, each atomically, and leaves every other entry there as it is;
 - a file where a folder is wanted is always refused.
 
-Temporaries (``.<name>.cosim-<host>-<pid>.<random>.{partial,tmp,old}``) carry their writer's host and
-pid in their name; the next write beside them removes those whose writer is dead, and restores a
+Temporaries (``.<name>.cosim-<host>-<pid>.<random>.{partial,tmp,old}``) carry their writer's host
+and pid in their name; the next write beside them removes those whose writer is dead, and restores a
 previous run folder (``.old``) whose replacement was cut off between two renames. Nothing without
 that mark is touched.
 """
@@ -38,9 +39,15 @@ KINDS = {
     "run": ("manifest.json", ("scenario", "scenario_hash", "flights")),
     "night": ("summary.json", ("night", "exit_status", "counts", "scenarios")),
     "campaign": ("campaign.json", ("campaign", "provenance", "state", "runs_total")),
+    "baseline": ("baseline.json", ("name", "accepted_at", "golden_format", "scenarios")),
 }
+#: Kinds whose folder is replaced as a whole (so the parent is written too); the others are only
+#: added to.
+REPLACED_KINDS = ("run", "baseline")
 #: The files a run folder held before manifests listed them (a folder holding more is not replaced).
-_LEGACY_RUN_FILES = frozenset({"manifest.json", "metrics.json", "design.json", "timeseries.parquet", "report.html"})
+_LEGACY_RUN_FILES = frozenset(
+    {"manifest.json", "metrics.json", "design.json", "timeseries.parquet", "report.html"}
+)
 _TEMP_KINDS = ("partial", "tmp", "old")
 
 
@@ -53,12 +60,15 @@ def _temp_prefix(name):
     return f".{name}.cosim-{_host_tag()}-{os.getpid()}."
 
 
-_TEMP_RE = re.compile(r"^\.(?P<name>.+)\.cosim-(?P<host>[A-Za-z0-9_-]+)-(?P<pid>\d+)\.[A-Za-z0-9_]+"
-                      r"\.(?P<what>partial|tmp|old)$")
+_TEMP_RE = re.compile(
+    r"^\.(?P<name>.+)\.cosim-(?P<host>[A-Za-z0-9_-]+)-(?P<pid>\d+)\.[A-Za-z0-9_]+"
+    r"\.(?P<what>partial|tmp|old)$"
+)
 
 
 def _parse_temp(entry_name):
-    """``(destination name, host, pid, what)`` of a harness temporary, or None for any other name."""
+    """``(destination name, host, pid, what)`` of a harness temporary, or None for any other
+    name."""
     m = _TEMP_RE.match(entry_name)
     if m is None:
         return None
@@ -73,7 +83,7 @@ def _writer_dead(host, pid):
         os.kill(pid, 0)
     except ProcessLookupError:
         return True
-    except OSError:        # EPERM: a process with that pid exists
+    except OSError:  # EPERM: a process with that pid exists
         return False
     return False
 
@@ -96,8 +106,12 @@ def clean_stale(parent, name=None, what=_TEMP_KINDS):
         done += _restore_legacy_old(parent, name)
     for entry in entries:
         parsed = _parse_temp(entry.name)
-        if (parsed is None or parsed[3] not in what or (name is not None and parsed[0] != name)
-                or not _writer_dead(*parsed[1:3])):
+        if (
+            parsed is None
+            or parsed[3] not in what
+            or (name is not None and parsed[0] != name)
+            or not _writer_dead(*parsed[1:3])
+        ):
             continue
         dest = parent / parsed[0]
         path = Path(entry.path)
@@ -122,8 +136,9 @@ def _restore_legacy_old(parent, name):
     return [old.name]
 
 
-#: Parents whose stale temporary files this process has already cleaned (once per folder per process:
-#: a campaign writes thousands of files into results/, and listing it for each would be quadratic).
+#: Parents whose stale temporary files this process has already cleaned (once per folder per
+# process: : a campaign writes thousands of files into results/, and listing it for each would be
+# quadratic).
 _CLEANED_PARENTS = set()
 
 
@@ -163,7 +178,9 @@ def write_text_atomic(path, text):
 
 def write_json_atomic(path, obj):
     """Write ``obj`` as indented JSON, atomically."""
-    write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+    write_text_atomic(
+        path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
+    )
 
 
 def _json_default(obj):
@@ -182,8 +199,8 @@ def _json_default(obj):
 # Swapping a folder into place
 
 
-_RENAME_EXCHANGE = 2     # linux/fs.h
-_AT_FDCWD = -100         # linux/fcntl.h
+_RENAME_EXCHANGE = 2  # linux/fs.h
+_AT_FDCWD = -100  # linux/fcntl.h
 _renameat2_fn = None
 
 
@@ -198,7 +215,13 @@ def _renameat2():
             except (AttributeError, OSError):
                 fn = None
             if fn is not None:
-                fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+                fn.argtypes = [
+                    ctypes.c_int,
+                    ctypes.c_char_p,
+                    ctypes.c_int,
+                    ctypes.c_char_p,
+                    ctypes.c_uint,
+                ]
                 fn.restype = ctypes.c_int
                 _renameat2_fn = fn
     return _renameat2_fn or None
@@ -226,7 +249,8 @@ def swap_folder(new, final):
 
     With an exchange there is no moment without ``final``: the old folder ends up at ``new``'s
     (marked) name and is removed from there. Without one, the old folder is first renamed to a
-    marked ``.old`` name; :func:`clean_stale` restores it if the process dies before the second rename.
+    marked ``.old`` name; :func:`clean_stale` restores it if the process dies before the second
+    rename.
     """
     new, final = Path(new), Path(final)
     if not os.path.lexists(final):
@@ -236,7 +260,7 @@ def swap_folder(new, final):
         shutil.rmtree(new)
         return
     old = Path(tempfile.mkdtemp(dir=final.parent, prefix=_temp_prefix(final.name), suffix=".old"))
-    os.rmdir(old)        # only its (unique, marked) name is wanted
+    os.rmdir(old)  # only its (unique, marked) name is wanted
     os.rename(final, old)
     os.rename(new, final)
     shutil.rmtree(old)
@@ -252,8 +276,15 @@ def atomic_folder(final_dir, overwrite=True):
     """
     final_dir = Path(final_dir)
     final_dir.parent.mkdir(parents=True, exist_ok=True)
-    clean_stale(final_dir.parent, final_dir.name)
-    tmp = Path(tempfile.mkdtemp(dir=final_dir.parent, prefix=_temp_prefix(final_dir.name), suffix=".partial"))
+    # Every dead writer's temporaries beside it, whatever name they were for (docs/runtime.md: "the
+    # next write beside them"), and a cut-off swap of this name restored.
+    _restore_legacy_old(final_dir.parent, final_dir.name)
+    clean_stale(final_dir.parent)
+    tmp = Path(
+        tempfile.mkdtemp(
+            dir=final_dir.parent, prefix=_temp_prefix(final_dir.name), suffix=".partial"
+        )
+    )
     os.chmod(tmp, 0o755)  # mkdtemp makes 0700
     try:
         yield tmp
@@ -287,7 +318,8 @@ def _check_creatable(path, option):
 
 
 def _main_json(folder, kind):
-    """The kind's main JSON file of ``folder`` as a dict, or None when missing or not a JSON object."""
+    """The kind's main JSON file of ``folder`` as a dict, or None when missing or not a JSON
+    object."""
     try:
         data = json.loads((Path(folder) / KINDS[kind][0]).read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -310,7 +342,7 @@ def is_output(folder, kind):
     with run folders in it.
     """
     folder = Path(folder)
-    if not folder.is_dir() or (kind == "run" and folder.is_symlink()):   # a link is not replaced
+    if not folder.is_dir() or (kind in REPLACED_KINDS and folder.is_symlink()):  # not replaced
         return False
     data = _main_json(folder, kind)
     marker = data.get(MARKER_KEY) if data else None
@@ -321,10 +353,32 @@ def is_output(folder, kind):
     if kind == "night" and data is None and _own_entries(folder) == {"runs"}:
         runs = folder / "runs"
         return runs.is_dir() and all(is_output(runs / n, "run") for n in _own_entries(runs))
-    if not ours or kind != "run":
+    if not ours or kind not in REPLACED_KINDS:
         return ours
+    if kind == "baseline":
+        return _only_baseline_files(folder, data)
     files = set(marker.get("files", ())) if isinstance(marker, dict) else _LEGACY_RUN_FILES
     return _own_entries(folder) <= files | {KINDS[kind][0]}
+
+
+def _only_baseline_files(folder, data):
+    """A baseline folder holds baseline.json and golden/ with the golden files it lists, nothing
+    else (replacing it deletes them all)."""
+    listed = set()
+    for entry in data["scenarios"].values() if isinstance(data.get("scenarios"), dict) else ():
+        golden = entry.get("golden") if isinstance(entry, dict) else None
+        if not isinstance(golden, str) or Path(golden).parent != Path("golden"):
+            return False
+        listed.add(Path(golden).name)
+    entries = _own_entries(folder)
+    if not entries <= {"baseline.json", "golden"}:
+        return False
+    golden_dir = Path(folder) / "golden"
+    if "golden" not in entries:
+        return True
+    if golden_dir.is_symlink() or not golden_dir.is_dir():
+        return False
+    return _own_entries(golden_dir) <= listed
 
 
 def _other_kind(folder, kind):
@@ -338,7 +392,7 @@ def check_output_dir(path, kind, force=False, option="--out"):
     ----------
     path : path
         The output folder.
-    kind : {"run", "night", "campaign"}
+    kind : {"run", "night", "campaign", "baseline"}
     force : bool
         Write into a folder that is not the harness's own (keeping everything in it) instead of
         refusing it.
@@ -366,8 +420,10 @@ def check_output_dir(path, kind, force=False, option="--out"):
     if read_only(path):
         if force and os.access(path, os.W_OK):
             return "forced"
-        raise InputError(path, option, "is a read-only folder; nothing written (--force writes into it anyway)")
-    replaces = kind == "run"          # a run folder is replaced as a whole, so its parent is written too
+        raise InputError(
+            path, option, "is a read-only folder; nothing written (--force writes into it anyway)"
+        )
+    replaces = kind in REPLACED_KINDS  # replaced as a whole, so its parent is written too
     parent_locked = replaces and read_only(path.parent)
     if not os.listdir(path) and not path.is_symlink() and not parent_locked:
         return "new"
@@ -383,16 +439,74 @@ def check_output_dir(path, kind, force=False, option="--out"):
         reason = f"is a {_other_kind(path, kind)} folder of the harness, not a {kind} folder"
     else:
         sample = sorted(_own_entries(path))[:3]
-        reason = (f"is not a {kind} folder of the harness (it holds {', '.join(map(repr, sample))}"
-                  f"{', ...' if len(_own_entries(path)) > 3 else ''})")
-    raise InputError(path, option, f"{reason}; nothing written (--force writes the harness's files into it "
-                                   "and keeps every other file)")
+        reason = (
+            f"is not a {kind} folder of the harness (it holds {', '.join(map(repr, sample))}"
+            f"{', ...' if len(_own_entries(path)) > 3 else ''})"
+        )
+    raise InputError(
+        path,
+        option,
+        f"{reason}; nothing written (--force writes the harness's files into it "
+        "and keeps every other file)",
+    )
 
 
-def check_output_file(path, option="--out"):
+#: Marks of the files the harness writes, by kind (:func:`check_output_file`). An FMU carries its
+#: provenance in the archive; a design artifact has the design's keys; the LQR system file says in
+#: its header who wrote it; a bench record names the benchmark.
+FMU_PROVENANCE = "resources/ism_uio_provenance.json"
+FMU_GENERATOR = "python -m cosim export-fmu"
+DESIGN_KEYS = frozenset({"F", "E", "gains", "ism", "provenance", "small_gain_product"})
+LQR_MARK = "Written by `python -m cosim design --law lqr`"
+BENCH_MARK = "cosim bench"
+JUNIT_MARK = '<testsuites name="cosim nightly'
+#: What a file must be, by kind, in words (for the refusal).
+FILE_KINDS = {
+    "fmu": "an FMU written by cosim export-fmu",
+    "design": "a design artifact written by cosim design",
+    "lqr": "an LQR system file written by cosim design --law lqr",
+    "bench": "a record written by cosim bench",
+    "junit": "a JUnit report written by cosim nightly",
+}
+#: No file of the harness's kinds is larger (an FMU ~ 30 kB, a design ~ 100 kB): a larger one is
+#: not read to find out, it is not the harness's.
+_MARK_READ_LIMIT = 16 * 2**20
+
+
+def is_harness_file(path, kind):
+    """True when the regular file ``path`` is a previous output of ``kind`` (:data:`FILE_KINDS`)."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        if path.is_symlink() or not path.is_file() or path.stat().st_size > _MARK_READ_LIMIT:
+            return False
+        if kind == "fmu":
+            with zipfile.ZipFile(path) as archive:
+                info = json.loads(archive.read(FMU_PROVENANCE))
+            return isinstance(info, dict) and info.get("generator") == FMU_GENERATOR
+        text = path.read_text(encoding="utf-8")
+        if kind == "lqr":
+            return LQR_MARK in text[:1000]
+        if kind == "junit":
+            return JUNIT_MARK in text[:1000]
+        data = json.loads(text)
+        if kind == "design":
+            return isinstance(data, dict) and DESIGN_KEYS <= data.keys()
+        if kind == "bench":
+            return isinstance(data, dict) and data.get("benchmark") == BENCH_MARK
+    except (OSError, ValueError, KeyError, RuntimeError, zipfile.BadZipFile):
+        return False  # unreadable, not a zip, not JSON, not UTF-8: not the harness's
+    raise ValueError(f"unknown file kind {kind!r}")
+
+
+def check_output_file(path, option="--out", kind=None, force=False):
     """Check, before anything is written, that the harness may write the file ``path``.
 
-    Refused: a folder at ``path``, a read-only file, a parent that is a file or read-only.
+    Refused always: a folder at ``path``, a read-only file, a parent that is a file or read-only.
+    With a ``kind`` (:data:`FILE_KINDS`), an existing file is replaced only when it is a previous
+    output of that kind (:func:`is_harness_file`); any other file, and a symbolic link, is refused
+    unless ``force`` (which replaces the file, or the link itself: its target is never written).
     """
     path = Path(path)
     if not os.path.lexists(path):
@@ -400,13 +514,32 @@ def check_output_file(path, option="--out"):
         return
     if path.is_dir():
         raise InputError(path, option, "is a folder, not a file; nothing written")
-    if read_only(path) or read_only(path.parent):
+    if kind is not None and path.is_symlink() and not force:
+        raise InputError(
+            path,
+            option,
+            "is a symbolic link, which the harness does not replace; nothing written "
+            "(--force replaces the link, never its target)",
+        )
+    if read_only(path.parent) or (not path.is_symlink() and read_only(path)):
         raise InputError(path, option, "is read-only; nothing written")
+    if kind is not None and not force and not path.is_symlink() and not is_harness_file(path, kind):
+        raise InputError(
+            path,
+            option,
+            f"exists and is not {FILE_KINDS[kind]}; nothing written (--force replaces it)",
+        )
 
 
 def child_folder(root, name):
-    """``root / name`` when ``name`` is a plain name whose folder is directly inside ``root``, else None."""
-    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\\" in name:
+    """``root / name`` when ``name`` is a plain name whose folder is directly inside ``root``, else
+    None."""
+    if (
+        not isinstance(name, str)
+        or name in ("", ".", "..")
+        or Path(name).name != name
+        or "\\" in name
+    ):
         return None
     path = Path(root) / name
     if os.path.realpath(path.parent) != os.path.realpath(root):
@@ -416,11 +549,13 @@ def child_folder(root, name):
 
 @contextlib.contextmanager
 def output_folder(path, kind, mode):
-    """Yield the folder to write a ``kind`` output into, as :func:`check_output_dir` allowed (``mode``).
+    """Yield the folder to write a ``kind`` output into, as :func:`check_output_dir` allowed
+    (``mode``).
 
-    ``"new"`` and ``"ours"``: a temporary folder, swapped into place on success (:func:`atomic_folder`);
-    just before the swap, the folder at ``path`` is checked again (it may have changed since).
-    ``"forced"``: ``path`` itself; the writer writes each file atomically and nothing else is touched.
+    ``"new"`` and ``"ours"``: a temporary folder, swapped into place on success
+    (:func:`atomic_folder`); just before the swap, the folder at ``path`` is checked again (it may
+    have changed since). ``"forced"``: ``path`` itself; the writer writes each file atomically and
+    nothing else is touched.
     """
     path = Path(path)
     if mode == "forced":
@@ -429,4 +564,4 @@ def output_folder(path, kind, mode):
         return
     with atomic_folder(path) as tmp:
         yield tmp
-        check_output_dir(path, kind)     # raises when the folder is no longer one to replace
+        check_output_dir(path, kind)  # raises when the folder is no longer one to replace

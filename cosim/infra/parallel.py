@@ -1,19 +1,22 @@
-"""Map a picklable function over tasks on spawned worker processes, streaming the outcomes.
+"""The local worker pool: a picklable function mapped over tasks on spawned worker processes,
+streaming the outcomes; and the one per-process cache a worker keeps between its tasks. The harness
+maps its tasks through :func:`cosim.infra.executors.map_tasks` (this pool, or a Dask cluster).
 
 Each worker is a one-process ``ProcessPoolExecutor`` (spawn start method), so a worker that dies
-(segfault, ``os._exit``, SIGKILL, out of memory) takes down only its own executor: the one task it was
-running is reported as a failure naming the lost worker, a fresh worker replaces it and every other
-task goes on undisturbed. An exception raised by the function is reported the same way (``ok=False``)
-instead of being raised. Nothing here imports jsbsim; the function builds whatever it needs in the
-worker (an ``FGFDMExec`` cannot be pickled).
+(segfault, ``os._exit``, SIGKILL, out of memory) takes down only its own executor: the one task it
+was running is reported as a failure naming the lost worker, a fresh worker replaces it and every
+other task goes on undisturbed. An exception raised by the function is reported the same way
+(``ok=False``) instead of being raised. Nothing here imports jsbsim; the function builds whatever it
+needs in the worker (an ``FGFDMExec`` cannot be pickled).
 
 Workers die with the process that started them, however it ends (even ``kill -9``): each asks the
 kernel for SIGKILL when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``), or, where that is not
-available or would fire too early, watches its parent pid from a thread (see :func:`_die_with_parent`).
+available or would fire too early, watches its parent pid from a thread (see
+:func:`_die_with_parent`).
 
 Example
 -------
->>> for outcome in map_tasks(square, [1, 2, 3], workers=2):   # doctest: +SKIP
+>>> for outcome in WorkerPool(2).map(square, [1, 2, 3]):   # doctest: +SKIP
 ...     print(outcome.index, outcome.ok, outcome.value)
 """
 
@@ -31,7 +34,7 @@ import time
 import traceback
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,8 @@ class TaskOutcome:
     value : object
         The function's return value (None when not ok).
     error : str or None
-        One line saying why the task failed: the exception (``"ValueError: ..."``) or the worker loss.
+        One line saying why the task failed: the exception (``"ValueError: ..."``) or the worker
+        loss.
     detail : str or None
         The worker's traceback text when the function raised.
     lost_worker : bool
@@ -71,6 +75,23 @@ class TaskOutcome:
     wall_s: float = 0.0
 
 
+_PER_PROCESS = {}
+_PER_PROCESS_LOCK = threading.Lock()
+
+
+def per_process(name, make):
+    """The object this process keeps under ``name``, made by ``make()`` at its first use.
+
+    One cache per process for what a worker reuses between its tasks (e.g. the runner's fault-free
+    twins): a pool process or a Dask worker keeps it as long as it lives, and the threads of a Dask
+    worker share it (made once under a lock).
+    """
+    with _PER_PROCESS_LOCK:
+        if name not in _PER_PROCESS:
+            _PER_PROCESS[name] = make()
+        return _PER_PROCESS[name]
+
+
 def worker_id():
     """``hostname:pid`` of the calling process."""
     return f"{socket.gethostname()}:{os.getpid()}"
@@ -84,15 +105,16 @@ def _call(fn, task):
         return False, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
 
 
-#: How often a worker without PR_SET_PDEATHSIG checks that its parent lives, s: the longest an orphan
-#: runs on (a getppid call costs well under a microsecond, so polling is free at this rate).
+#: How often a worker without PR_SET_PDEATHSIG checks that its parent lives, s: the longest an
+# orphan : runs on (a getppid call costs well under a microsecond, so polling is free at this rate).
 PARENT_POLL_S = 0.5
 
-_PR_SET_PDEATHSIG = 1   # from <linux/prctl.h>
+_PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
 
 def _set_pdeathsig():
-    """Ask the kernel to SIGKILL this process when its parent dies; True when it took (Linux only)."""
+    """Ask the kernel to SIGKILL this process when its parent dies; True when it took (Linux
+    only)."""
     if not sys.platform.startswith("linux"):
         return False
     try:
@@ -105,7 +127,7 @@ def _set_pdeathsig():
 def _watch_parent(parent_pid):
     while os.getppid() == parent_pid:
         time.sleep(PARENT_POLL_S)
-    os.kill(os.getpid(), signal.SIGKILL)   # like PDEATHSIG: no cleanup, no further writes
+    os.kill(os.getpid(), signal.SIGKILL)  # like PDEATHSIG: no cleanup, no further writes
 
 
 def _die_with_parent(parent_pid, use_pdeathsig):
@@ -113,16 +135,17 @@ def _die_with_parent(parent_pid, use_pdeathsig):
 
     PR_SET_PDEATHSIG fires when the *thread* that started the child exits, not the process. A
     spawn-context ``ProcessPoolExecutor`` (Python 3.11) starts its process in the thread that calls
-    ``submit`` (our :class:`_Slot`), never in its manager thread (that spawns only to replace a worker
-    retired by ``max_tasks_per_child``, which is not used here). The parent's main thread ends only
-    with the process, so a worker started from it uses PDEATHSIG; one started from another thread,
-    which may end while the pool lives on, polls its parent pid instead (as where prctl is missing).
-    The parent may also have died before either was in place: then the parent pid is already another
-    (the process this one was reparented to), and the worker ends at once.
+    ``submit`` (our :class:`_Slot`), never in its manager thread (that spawns only to replace a
+    worker retired by ``max_tasks_per_child``, which is not used here). The parent's main thread
+    ends only with the process, so a worker started from it uses PDEATHSIG; one started from another
+    thread, which may end while the pool lives on, polls its parent pid instead (as where prctl is
+    missing). The parent may also have died before either was in place: then the parent pid is
+    already another (the process this one was reparented to), and the worker ends at once.
     """
     if not (use_pdeathsig and _set_pdeathsig()):
-        threading.Thread(target=_watch_parent, args=(parent_pid,), name="cosim-parent-watch",
-                         daemon=True).start()
+        threading.Thread(
+            target=_watch_parent, args=(parent_pid,), name="cosim-parent-watch", daemon=True
+        ).start()
     if os.getppid() != parent_pid:
         os.kill(os.getpid(), signal.SIGKILL)
 
@@ -139,11 +162,11 @@ def _worker_setup(parent_pid, use_pdeathsig, initializer, initargs):
 def _is_our_child(pid):
     """True when ``pid`` is a live child of this process (guards against a reused pid)."""
     if not os.path.isdir("/proc"):
-        return True   # no procfs to ask: trust our own record of the pid
+        return True  # no procfs to ask: trust our own record of the pid
     try:
         with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
             fields = fh.read().rsplit(")", 1)[1].split()
-        return int(fields[1]) == os.getpid()   # field 4 of stat: the parent pid
+        return int(fields[1]) == os.getpid()  # field 4 of stat: the parent pid
     except (OSError, ValueError, IndexError):
         return False
 
@@ -154,9 +177,12 @@ class _Slot:
     def __init__(self, context, initializer, initargs):
         # The process starts in this thread, at the submit below (see ``_die_with_parent``).
         from_main_thread = threading.current_thread() is threading.main_thread()
-        self.executor = cf.ProcessPoolExecutor(max_workers=1, mp_context=context,
-                                               initializer=_worker_setup,
-                                               initargs=(os.getpid(), from_main_thread, initializer, initargs))
+        self.executor = cf.ProcessPoolExecutor(
+            max_workers=1,
+            mp_context=context,
+            initializer=_worker_setup,
+            initargs=(os.getpid(), from_main_thread, initializer, initargs),
+        )
         # Start the process now; its pid lets a loss name the worker (see ``wait_ready``).
         self._pid_future = self.executor.submit(os.getpid)
         self.pid = None
@@ -189,8 +215,8 @@ class _Slot:
 
 
 class WorkerPool:
-    """``workers`` spawned worker processes, started when the pool is made; :meth:`map` runs tasks on
-    them, once.
+    """``workers`` spawned worker processes, started when the pool is made; :meth:`map` runs tasks
+    on them, once.
 
     Making the pool first and mapping later lets the caller prepare its tasks while the workers
     start (a spawned worker takes ~0.5-1 s to import its code).
@@ -276,20 +302,39 @@ class WorkerPool:
                     wall_s = time.perf_counter() - slot.started
                     try:
                         ok, value, error, detail = future.result()
-                        outcome = TaskOutcome(slot.index, task, ok, value, error, detail, False, slot.worker, wall_s)
+                        outcome = TaskOutcome(
+                            slot.index, task, ok, value, error, detail, False, slot.worker, wall_s
+                        )
                         idle.append(slot)
                     except BrokenProcessPool:
-                        outcome = TaskOutcome(slot.index, task, False, None,
-                                              f"worker lost: process {slot.worker} died while running this task",
-                                              None, True, slot.worker, wall_s)
+                        outcome = TaskOutcome(
+                            slot.index,
+                            task,
+                            False,
+                            None,
+                            f"worker lost: process {slot.worker} died while running this task",
+                            None,
+                            True,
+                            slot.worker,
+                            wall_s,
+                        )
                         slots.remove(slot)
                         slot.discard()
                         fresh = self._new_slot().wait_ready()
                         slots.append(fresh)
                         idle.append(fresh)
                     except Exception as exc:  # e.g. the task or its result could not be pickled
-                        outcome = TaskOutcome(slot.index, task, False, None, f"{type(exc).__name__}: {exc}",
-                                              traceback.format_exc(), False, slot.worker, wall_s)
+                        outcome = TaskOutcome(
+                            slot.index,
+                            task,
+                            False,
+                            None,
+                            f"{type(exc).__name__}: {exc}",
+                            traceback.format_exc(),
+                            False,
+                            slot.worker,
+                            wall_s,
+                        )
                         idle.append(slot)
                     yield outcome
         except BaseException:
@@ -304,34 +349,3 @@ def pool_size(workers, n_tasks=None):
     than ``n_tasks`` when that is known (no idle processes to start for a short list)."""
     workers = max(1, int(workers or os.cpu_count() or 1))
     return workers if n_tasks is None else min(workers, max(1, int(n_tasks)))
-
-
-def map_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], workers: int | None = None,
-              initializer: Callable | None = None, initargs: tuple = ()) -> Iterator[TaskOutcome]:
-    """Run ``fn(task)`` for every task on ``workers`` spawned processes; yield outcomes as they finish.
-
-    Parameters
-    ----------
-    fn : callable
-        A module-level (picklable) function of one argument. Runs in a worker process.
-    tasks : iterable
-        Picklable task objects; consumed lazily, at most ``workers`` in flight at a time.
-    workers : int, optional
-        Number of worker processes (default ``os.cpu_count()``); at least 1, and no more than the
-        number of tasks when ``tasks`` has a length.
-    initializer, initargs : optional
-        Called once in each worker process when it starts.
-
-    Yields
-    ------
-    TaskOutcome
-        One per task, in completion order (not input order). A task whose function raised, or whose
-        worker process died, yields ``ok=False`` with the reason; the pool carries on.
-
-    Notes
-    -----
-    Closing the generator early (``break``, an exception, Ctrl-C in the caller) kills the worker
-    processes at once; outcomes already yielded are unaffected.
-    """
-    n_tasks = len(tasks) if hasattr(tasks, "__len__") else None
-    yield from WorkerPool(pool_size(workers, n_tasks), initializer, initargs).map(fn, tasks)

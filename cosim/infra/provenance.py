@@ -8,8 +8,19 @@ from importlib import metadata
 
 from cosim import PROJECT_ROOT, __version__
 
-PACKAGES = ("jsbsim", "numpy", "scipy", "cvxpy", "clarabel", "control", "pandas", "matplotlib",
-            "pyarrow", "dask", "distributed")
+PACKAGES = (
+    "jsbsim",
+    "numpy",
+    "scipy",
+    "cvxpy",
+    "clarabel",
+    "control",
+    "pandas",
+    "matplotlib",
+    "pyarrow",
+    "dask",
+    "distributed",
+)
 
 
 def package_versions():
@@ -26,10 +37,21 @@ def package_versions():
 def git_revision():
     """The checkout's git revision, with ``+dirty`` when the work tree has uncommitted changes."""
     try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PROJECT_ROOT, capture_output=True,
-                             text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=PROJECT_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=PROJECT_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -50,8 +72,12 @@ def machine():
     """A short description of the machine, for benchmark records."""
     import os
 
-    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(), "python": platform.python_version()}
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+    }
 
 
 def stamp():

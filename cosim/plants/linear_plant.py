@@ -22,9 +22,11 @@ Altitude is integrated from ``h' = V sin(gamma)`` with the absolute airspeed and
 import math
 
 import numpy as np
+
 from cosim.infra.discretize import zoh
 from cosim.infra.errors import UnknownSurfaceError
-from cosim.plants.interface import INPUT_NAMES, OUTPUT_NAMES, SURFACES  # noqa: F401 (re-exported)
+from cosim.plants.interface import COMMAND_NAMES, OUTPUT_NAMES, SURFACES  # noqa: F401 (re-exported)
+
 #: Reference level of the paper's A^delta: "a 10% change in the aerodynamic coefficients".
 DAMAGE_REFERENCE_FRACTION = 0.1
 
@@ -59,7 +61,7 @@ def _matmul_rows(a, b):
     """
     out = np.empty((a.shape[0], b.shape[1]), dtype=complex)
     for i in range(0, a.shape[0], _MATMUL_ROWS):
-        np.matmul(a[i:i + _MATMUL_ROWS], b, out=out[i:i + _MATMUL_ROWS])
+        np.matmul(a[i : i + _MATMUL_ROWS], b, out=out[i : i + _MATMUL_ROWS])
     return out
 
 
@@ -87,14 +89,24 @@ class LinearPlant:
         limit, position clip and EPR clip. Missing names are False; None is the model as flown.
     """
 
-    def __init__(self, design, trim, rate_hz=120, actuators=None, surface_limits=None, epr_lag_s=None,
-                 ladder=None):
+    def __init__(
+        self,
+        design,
+        trim,
+        rate_hz=120,
+        actuators=None,
+        surface_limits=None,
+        epr_lag_s=None,
+        ladder=None,
+    ):
         self.rate_hz = int(rate_hz)
         self._dt = 1.0 / self.rate_hz
         self._trim = trim
         self._A_nom = np.asarray(design["A_p"], dtype=float)
         self._B_nom = np.asarray(design["B_p"], dtype=float)
-        self._A_delta = np.asarray(design["A_delta"], dtype=float)[1:, 1:]   # drop the x_r row/column
+        self._A_delta = np.asarray(design["A_delta"], dtype=float)[
+            1:, 1:
+        ]  # drop the x_r row/column
         if surface_limits is None or epr_lag_s is None:
             default_limits, default_epr_lag = _default_actuators()
             surface_limits = default_limits if surface_limits is None else surface_limits
@@ -111,13 +123,16 @@ class LinearPlant:
         ladder = dict(ladder or {})
         unknown = set(ladder) - set(LINEAR_LADDER_SWITCHES)
         if unknown:
-            raise ValueError(f"unknown ladder switch(es) {sorted(unknown)}; the linear plant has {LINEAR_LADDER_SWITCHES}")
+            raise ValueError(
+                f"unknown ladder switch(es) {sorted(unknown)}; the linear plant has "
+                f"{LINEAR_LADDER_SWITCHES}"
+            )
         self._ladder = {name: bool(ladder.get(name, False)) for name in LINEAR_LADDER_SWITCHES}
         self._u0 = np.array([trim.elevator_rad, trim.stabilizer_rad, trim.epr], dtype=float)
         self._x0 = np.array([0.0, trim.vtas_mps, trim.alpha_rad, trim.theta_rad])
         self._effectiveness = np.ones(2)
         self._damage = 0.0
-        self._stuck = [False, False, False]          # elevator, stabilizer, (EPR never)
+        self._stuck = [False, False, False]  # elevator, stabilizer, (EPR never)
         self._discretize()
         self._reset()
 
@@ -134,25 +149,32 @@ class LinearPlant:
         The linear model is trimmed by construction; the arguments are accepted for the common plant
         interface and must match the stored trim when given.
         """
-        for name, value in (("mass_kg", mass_kg), ("vtas_mps", vtas_mps), ("altitude_m", altitude_m),
-                            ("fpa_rad", fpa_rad)):
-            if value is not None and not math.isclose(value, getattr(self._trim, name), rel_tol=1e-6,
-                                                       abs_tol=1e-9):
-                raise ValueError(f"LinearPlant is built around {name}={getattr(self._trim, name)}, "
-                                 f"cannot trim at {value}")
+        for name, value in (
+            ("mass_kg", mass_kg),
+            ("vtas_mps", vtas_mps),
+            ("altitude_m", altitude_m),
+            ("fpa_rad", fpa_rad),
+        ):
+            if value is not None and not math.isclose(
+                value, getattr(self._trim, name), rel_tol=1e-6, abs_tol=1e-9
+            ):
+                raise ValueError(
+                    f"LinearPlant is built around {name}={getattr(self._trim, name)}, "
+                    f"cannot trim at {value}"
+                )
         self._reset()
         return self._trim
 
     def _reset(self):
         self._k = 0
-        self._x = np.zeros(4)                        # deviations [q, V, alpha, theta]
-        self._w = np.zeros(8)                        # [x, positions, 1] for the one-product step
+        self._x = np.zeros(4)  # deviations [q, V, alpha, theta]
+        self._w = np.zeros(8)  # [x, positions, 1] for the one-product step
         self._w[7] = 1.0
-        self._pos = self._u0.copy()                  # absolute [elevator, stabilizer, epr]
+        self._pos = self._u0.copy()  # absolute [elevator, stabilizer, epr]
         self._cmd = self._u0.tolist()
-        self._lag_in = self._u0.tolist()             # lag filter memory (JSBSim's PreviousLagInput)
+        self._lag_in = self._u0.tolist()  # lag filter memory (JSBSim's PreviousLagInput)
         self._lag_out = self._u0.tolist()
-        self._rate_out = self._u0.tolist()           # rate limiter memory (unclipped, as JSBSim)
+        self._rate_out = self._u0.tolist()  # rate limiter memory (unclipped, as JSBSim)
         self._altitude_m = float(self._trim.altitude_m)
 
     @property
@@ -180,7 +202,9 @@ class LinearPlant:
                 cb[i] = (2.0 - self._dt * c1) / (2.0 + self._dt * c1)
         self._lag_ca, self._lag_cb = ca.tolist(), cb.tolist()
         self._has_lag = [lag > 0.0 for lag in lags]
-        self._rate_step = [self._limits[s].rate_limit_rad_s * self._dt for s in SURFACES] + [math.inf]
+        self._rate_step = [self._limits[s].rate_limit_rad_s * self._dt for s in SURFACES] + [
+            math.inf
+        ]
         self._pmin = [self._limits[s].min_rad for s in SURFACES] + [self._epr_range[0]]
         self._pmax = [self._limits[s].max_rad for s in SURFACES] + [self._epr_range[1]]
         if self._ladder["no_actuator_limits"]:
@@ -189,7 +213,8 @@ class LinearPlant:
 
     # -- plant interface --------------------------------------------------------------------------
     def surface_limits(self, surface):
-        """SurfaceLimits(min_rad, max_rad, rate_limit_rad_s, lag_s) of ``surface`` (after overrides)."""
+        """SurfaceLimits(min_rad, max_rad, rate_limit_rad_s, lag_s) of ``surface`` (after
+        overrides)."""
         if surface not in SURFACES:
             raise UnknownSurfaceError(f"unknown surface {surface!r}; surfaces are {SURFACES}")
         return self._limits[surface]
@@ -204,7 +229,8 @@ class LinearPlant:
         self._actuate()
 
     def step_with_positions(self, positions):
-        """Lock-step mode: advance one frame driven by given absolute [elevator, stabilizer, epr]."""
+        """Lock-step mode: advance one frame driven by given absolute [elevator, stabilizer,
+        epr]."""
         self._pos[:] = positions
         self._advance(self._pos)
 
@@ -214,8 +240,8 @@ class LinearPlant:
         Equivalent to ``step_with_positions(positions[k])`` for every frame k, with each
         ``(frame, hook, args)`` of ``changes`` (``"set_effectiveness"`` / ``"set_damage"``) applied
         just before that frame's advance, but computed in the modal coordinates of the discrete
-        model with one first-order filter per mode (``scipy.signal.lfilter``) instead of a Python
-        loop over frames.
+        model with one first-order recursion per mode (:func:`_first_order_modes`) instead of a
+        matrix product per frame.
 
         Parameters
         ----------
@@ -240,8 +266,8 @@ class LinearPlant:
             while pending and pending[0][0] <= a:
                 _, hook, args = pending.pop(0)
                 getattr(self, hook)(*args)
-            states[a + 1:b + 1] = self._propagate(states[a], positions[a:b] - self._u0)
-        for _, hook, args in pending:            # changes at the last frame: state is final already
+            states[a + 1 : b + 1] = self._propagate(states[a], positions[a:b] - self._u0)
+        for _, hook, args in pending:  # changes at the last frame: state is final already
             getattr(self, hook)(*args)
         out = np.empty((n_frames + 1, len(OUTPUT_NAMES)))
         out[:, :4] = self._x0 + states
@@ -261,24 +287,22 @@ class LinearPlant:
 
     def _propagate(self, x0, inputs):
         """States after each of the frames driven by ``inputs`` (deviations, (m, 3)), from x0."""
-        from scipy.signal import lfilter
-
         m = len(inputs)
         if m == 0:
             return np.empty((0, 4))
         lam, V = np.linalg.eig(self._Phi)
         if np.linalg.cond(V) > 1e6 or len(set(np.round(lam, 12))) < len(lam):
-            xs = np.empty((m, 4))                 # defective or ill-conditioned modes: plain recursion
+            xs = np.empty((m, 4))  # defective or ill-conditioned modes: plain recursion
             x = x0
             for i in range(m):
                 x = self._Phi @ x + self._Gam @ inputs[i]
                 xs[i] = x
             return xs
         Vinv = np.linalg.inv(V)
-        modes = _matmul_rows(inputs, (Vinv @ self._Gam).T)     # (m, 4) complex modal inputs ...
+        modes = _matmul_rows(inputs, (Vinv @ self._Gam).T)  # (m, 4) complex modal inputs ...
         z0 = Vinv @ x0
-        for i in range(4):                                      # ... filtered in place into the modes
-            modes[:, i] = lfilter([1.0], [1.0, -lam[i]], modes[:, i], zi=[lam[i] * z0[i]])[0]
+        for i in range(4):  # ... filtered in place into the modes
+            modes[:, i] = _first_order_modes(lam[i], modes[:, i], lam[i] * z0[i])
         return _matmul_rows(modes, V.T).real
 
     def _advance(self, pos):
@@ -291,8 +315,14 @@ class LinearPlant:
         w[:4] = x_new
         self._x = x_new
         v_trim, a_trim, th_trim = self._x0[1], self._x0[2], self._x0[3]
-        self._altitude_m += 0.5 * self._dt * ((v_trim + dv0) * math.sin(th_trim + dth0 - a_trim - da0)
-                                              + (v_trim + dv1) * math.sin(th_trim + dth1 - a_trim - da1))
+        self._altitude_m += (
+            0.5
+            * self._dt
+            * (
+                (v_trim + dv0) * math.sin(th_trim + dth0 - a_trim - da0)
+                + (v_trim + dv1) * math.sin(th_trim + dth1 - a_trim - da1)
+            )
+        )
         self._k += 1
 
     def _actuate(self):
@@ -302,7 +332,7 @@ class LinearPlant:
         # calls on 3-vectors, every frame.
         for i in range(3):
             if self._stuck[i]:
-                continue                                  # frozen: memories and position held
+                continue  # frozen: memories and position held
             cmd = self._cmd[i]
             out = cmd
             if self._has_lag[i]:
@@ -322,19 +352,24 @@ class LinearPlant:
         """Absolute outputs in OUTPUT_NAMES order (SI, rad)."""
         if out is None:
             out = np.empty(len(OUTPUT_NAMES))
-        np.add(self._x0, self._x, out=out[:4])            # q, V, alpha, theta (trim q is 0)
-        out[4] = out[3] - out[2]                          # gamma = theta - alpha
+        np.add(self._x0, self._x, out=out[:4])  # q, V, alpha, theta (trim q is 0)
+        out[4] = out[3] - out[2]  # gamma = theta - alpha
         out[5] = self._altitude_m
         out[6:9] = self._pos
         return out
+
+    def inertial_speed_mps(self):
+        """Inertial along-track speed (m/s): the airspeed (the linear model flies still air)."""
+        return float(self._x0[1] + self._x[1])
 
     def read_outputs(self, out):
         """:meth:`outputs` into ``out``, also returned as a list of floats (as the airframe's)."""
         return self.outputs(out).tolist()
 
     def restart(self, outputs):
-        """Put the model at the state of absolute ``outputs`` (OUTPUT_NAMES order: q, V, alpha, theta,
-        fpa, altitude, positions), e.g. the airframe's at some instant: the re-initialized prediction.
+        """Put the model at the state of absolute ``outputs`` (OUTPUT_NAMES order: q, V, alpha,
+        theta, fpa, altitude, positions), e.g. the airframe's at some instant: the re-initialized
+        prediction.
 
         The fault state (effectiveness, damage, stuck) and the time are kept; the positions become
         those given (the lock-step mode's, which has no actuator memory to restart).
@@ -377,10 +412,39 @@ class LinearPlant:
 
     def airframe_info(self):
         """Description for manifests."""
-        return {"kind": "linear", "model": "seed paper Section 4 A_p, B_p (+ A_delta)",
-                "rate_hz": self.rate_hz, "discretization": "exact zero-order hold (expm)",
-                "actuators": {s: {"min_rad": self._limits[s].min_rad, "max_rad": self._limits[s].max_rad,
-                                  "rate_limit_rad_s": self._limits[s].rate_limit_rad_s,
-                                  "lag_s": self._limits[s].lag_s} for s in SURFACES},
-                "epr_lag_s": self._epr_lag_s,
-                **({"ladder": dict(self._ladder)} if any(self._ladder.values()) else {})}
+        return {
+            "kind": "linear",
+            "model": "seed paper Section 4 A_p, B_p (+ A_delta)",
+            "rate_hz": self.rate_hz,
+            "discretization": "exact zero-order hold (expm)",
+            "actuators": {
+                s: {
+                    "min_rad": self._limits[s].min_rad,
+                    "max_rad": self._limits[s].max_rad,
+                    "rate_limit_rad_s": self._limits[s].rate_limit_rad_s,
+                    "lag_s": self._limits[s].lag_s,
+                }
+                for s in SURFACES
+            },
+            "epr_lag_s": self._epr_lag_s,
+            **({"ladder": dict(self._ladder)} if any(self._ladder.values()) else {}),
+        }
+
+
+def _first_order_modes(pole, inputs, initial):
+    """``z[k] = pole * z[k-1] + inputs[k]`` with ``pole * z[-1] = initial`` (complex).
+
+    The recursion of ``scipy.signal.lfilter([1], [1, -pole], inputs, zi=[initial])``, operation for
+    operation (one complex product and one sum per frame, in that order), so its values are
+    lfilter's to the last bit (``tests/test_spectral.py``) without importing ``scipy.signal``
+    (1-1.7 s here, more than the flight it would serve). Python complex floats: four modes of a
+    few thousand frames cost a few milliseconds.
+    """
+    out = inputs.tolist()
+    carry = complex(initial)
+    pole = complex(pole)
+    for k, value in enumerate(out):
+        value = carry + value
+        out[k] = value
+        carry = pole * value
+    return out

@@ -35,7 +35,7 @@ class Plant(Protocol):
         """Trim at the flight condition (time back to 0) and return the trim point."""
 
     def set_inputs(self, u: Sequence[float]) -> None:
-        """Absolute commands in INPUT_NAMES order, acting from the next :meth:`step`."""
+        """Absolute commands in COMMAND_NAMES order, acting from the next :meth:`step`."""
 
     def step(self) -> None:
         """Advance one frame."""
@@ -67,5 +67,5 @@ class LockstepModel(Protocol):
     """A model driven open loop by given positions (the loop's lock-step prediction)."""
 
     def replay(self, positions: np.ndarray, changes=()) -> np.ndarray:
-        """Outputs (OUTPUT_NAMES columns) at frames 0 .. N of the frames driven by ``positions``
-        (N, 3), with the ``(frame, hook, args)`` aerodynamic fault changes applied at their frames."""
+        """Outputs (OUTPUT_NAMES columns) at frames 0 .. N of the frames driven by ``positions`` (N,
+        3), with the ``(frame, hook, args)`` aerodynamic fault changes applied at their frames."""

@@ -4,18 +4,20 @@
 from the first step at or after ``start_s``, and *released* at the first step at or after ``end_s``:
 
 - ``jam``: at onset ``plant.set_stuck(surface, True)`` freezes the surface where it is. With
-  ``position_deg`` the surface is first commanded there (at its actuator's rate), and stuck once it is
-  within ``JAM_REACHED_TOL_RAD``.
+  ``position_deg`` the surface is first commanded there (at its actuator's rate), and stuck once it
+  is within ``JAM_REACHED_TOL_RAD``.
 - ``runaway``: from the surface's position at onset the command ramps at ``rate_deg_s`` toward the
   target (``target_deg``, or the ``stop``'s position limit) and stays there. The actuator's own rate
   limit still applies downstream.
-- ``hardover``: the command goes to the stop at once, so the surface moves at its full actuator rate.
-- ``loss_of_effectiveness``: ``plant.set_effectiveness(surface, k)`` (aerodynamic, not command scaling).
+- ``hardover``: the command goes to the stop at once, so the surface moves at its full actuator
+  rate.
+- ``loss_of_effectiveness``: ``plant.set_effectiveness(surface, k)`` (aerodynamic, not command
+  scaling).
 - ``airframe_damage``: ``plant.set_damage(fraction)`` (0.1 = the paper's A^delta, Section 4).
 
-At release the surface is unstuck, the effectiveness set back to 1, the damage to 0, and the commands
-go back to the controller. Positions are absolute surface angles. Pure numpy; the plant is reached only
-through its fault hooks and ``surface_limits``.
+At release the surface is unstuck, the effectiveness set back to 1, the damage to 0, and the
+commands go back to the controller. Positions are absolute surface angles. Pure numpy; the plant is
+reached only through its fault hooks and ``surface_limits``.
 """
 
 from __future__ import annotations
@@ -23,13 +25,17 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.infra.errors import ScenarioError
-from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG, TIME_EPS_S as _TIME_EPS_S   # onset: first t >= start_s - eps
+from cosim.infra.units import (
+    DEG_PER_RAD,
+    RAD_PER_DEG,
+)  # onset: first t >= start_s - eps
+from cosim.infra.units import TIME_EPS_S as _TIME_EPS_S
 
-#: Index of each surface in the plant's command vector (INPUT_NAMES order) and in ``positions``.
+#: Index of each surface in the plant's command vector (COMMAND_NAMES order) and in ``positions``.
 _INPUT_INDEX = {"elevator": 0, "stabilizer": 1}
 
-JAM_REACHED_TOL_RAD = 0.01 * RAD_PER_DEG   # 0.01 deg: far below any effect on the flight, and a
-                                           # first-order lag of 0.05 s gets there within ~0.3 s
+JAM_REACHED_TOL_RAD = 0.01 * RAD_PER_DEG  # 0.01 deg: far below any effect on the flight, and a
+# first-order lag of 0.05 s gets there within ~0.3 s
 _LIMIT_TOL_RAD = 1e-9
 
 _PENDING, _ACTIVE, _RELEASED = 0, 1, 2
@@ -39,20 +45,30 @@ _COMMAND_KINDS = ("jam", "runaway", "hardover")
 class _Fault:
     """Run-time state of one fault (the spec is immutable; this is the block's state)."""
 
-    __slots__ = ("spec", "phase", "index", "overrides", "target_rad", "start_rad", "onset_s",
-                 "rate_rad_s", "stuck", "held_rad")
+    __slots__ = (
+        "spec",
+        "phase",
+        "index",
+        "overrides",
+        "target_rad",
+        "start_rad",
+        "onset_s",
+        "rate_rad_s",
+        "stuck",
+        "held_rad",
+    )
 
     def __init__(self, spec):
         self.spec = spec
         self.phase = _PENDING
         self.index = _INPUT_INDEX.get(spec.surface)
-        self.overrides = False        # does it currently override the command?
-        self.target_rad = None        # resolved at validate() or onset
+        self.overrides = False  # does it currently override the command?
+        self.target_rad = None  # resolved at validate() or onset
         self.start_rad = 0.0
         self.onset_s = 0.0
         self.rate_rad_s = 0.0 if spec.rate_deg_s is None else spec.rate_deg_s * RAD_PER_DEG
         self.stuck = False
-        self.held_rad = None          # the command once it no longer changes (see _command)
+        self.held_rad = None  # the command once it no longer changes (see _command)
 
 
 class FaultHooks:
@@ -100,18 +116,28 @@ class FaultHooks:
         for f in self._faults:
             spec = f.spec
             where = f"faults[{spec.index}]"
-            hook = {"jam": "set_stuck", "loss_of_effectiveness": "set_effectiveness",
-                    "airframe_damage": "set_damage"}.get(spec.kind)
+            hook = {
+                "jam": "set_stuck",
+                "loss_of_effectiveness": "set_effectiveness",
+                "airframe_damage": "set_damage",
+            }.get(spec.kind)
             if hook is not None and not callable(getattr(plant, hook, None)):
-                raise ScenarioError(self.source, f"{where}.kind",
-                                    f"the plant ({type(plant).__name__}) cannot apply a {spec.kind!r} fault (no {hook})")
+                raise ScenarioError(
+                    self.source,
+                    f"{where}.kind",
+                    f"the plant ({type(plant).__name__}) cannot apply a {spec.kind!r} fault (no "
+                    f"{hook})",
+                )
             if spec.surface is None:
                 continue
             try:
                 limits = plant.surface_limits(spec.surface)
             except (KeyError, ValueError) as exc:
-                raise ScenarioError(self.source, f"{where}.surface",
-                                    f"the plant has no surface {spec.surface!r} ({exc})") from None
+                raise ScenarioError(
+                    self.source,
+                    f"{where}.surface",
+                    f"the plant has no surface {spec.surface!r} ({exc})",
+                ) from None
             for name in ("position_deg", "target_deg"):
                 value = getattr(spec, name)
                 if value is None:
@@ -119,9 +145,12 @@ class FaultHooks:
                 rad = value * RAD_PER_DEG
                 if not limits.min_rad - _LIMIT_TOL_RAD <= rad <= limits.max_rad + _LIMIT_TOL_RAD:
                     raise ScenarioError(
-                        self.source, f"{where}.{name}",
+                        self.source,
+                        f"{where}.{name}",
                         f"{value:g} deg is outside the {spec.surface}'s limits "
-                        f"[{limits.min_rad * DEG_PER_RAD:.4g}, {limits.max_rad * DEG_PER_RAD:.4g}] deg")
+                        f"[{limits.min_rad * DEG_PER_RAD:.4g}, "
+                        f"{limits.max_rad * DEG_PER_RAD:.4g}] deg",
+                    )
             f.target_rad = _target_rad(spec, limits)
         self._validated = True
 
@@ -148,7 +177,7 @@ class FaultHooks:
             otherwise ``u_cmd`` itself when no fault overrides it, else an internal buffer reused
             every step (copy it to keep it).
         """
-        if t_s < self._quiet_until_s:           # no onset or release now (see _plan)
+        if t_s < self._quiet_until_s:  # no onset or release now (see _plan)
             if not self._overriding:
                 if out is None:
                     return u_cmd, self._active
@@ -209,7 +238,11 @@ class FaultHooks:
         spec = f.spec
         f.phase = _ACTIVE
         f.onset_s = t_s
-        if spec.surface is not None and f.target_rad is None and spec.kind in ("runaway", "hardover", "jam"):
+        if (
+            spec.surface is not None
+            and f.target_rad is None
+            and spec.kind in ("runaway", "hardover", "jam")
+        ):
             f.target_rad = _target_rad(spec, plant.surface_limits(spec.surface))
         if spec.kind == "jam":
             if spec.position_deg is None:
@@ -239,12 +272,16 @@ class FaultHooks:
             if cmd == f.target_rad:
                 f.held_rad = cmd
             return cmd
-        if kind == "jam" and not f.stuck and abs(positions[f.index] - f.target_rad) <= JAM_REACHED_TOL_RAD:
+        if (
+            kind == "jam"
+            and not f.stuck
+            and abs(positions[f.index] - f.target_rad) <= JAM_REACHED_TOL_RAD
+        ):
             plant.set_stuck(f.spec.surface, True)
             f.stuck = True
         if kind == "hardover" or f.stuck:
             f.held_rad = f.target_rad
-        return f.target_rad              # hardover: the stop; jam: the jam position
+        return f.target_rad  # hardover: the stop; jam: the jam position
 
     def _release(self, f, plant):
         spec = f.spec

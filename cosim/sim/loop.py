@@ -32,16 +32,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.config.names import CMD_NAMES, LINEAR_NAMES
+from cosim.config.names import COMMAND_COLUMNS, LINEAR_NAMES
 from cosim.controllers.protocol import MEASURED_SIGNALS
+from cosim.infra import interrupts
 from cosim.infra.errors import ControllerFailure, PlantFailure
+from cosim.infra.outcomes import RunStatus
 from cosim.infra.units import RAD_PER_DEG
 from cosim.plants.interface import OUTPUT_NAMES
 from cosim.sim.record import Recorder
-from cosim.infra.outcomes import RunStatus
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
-_POS = slice(_OUT["elevator_rad"], _OUT["epr"] + 1)          # [elevator, stabilizer, epr]
+_POS = slice(_OUT["elevator_rad"], _OUT["epr"] + 1)  # [elevator, stabilizer, epr]
 _SURF = slice(_OUT["elevator_rad"], _OUT["stabilizer_rad"] + 1)
 _I_Q, _I_VTAS, _I_THETA = _OUT["q_rad_s"], _OUT["vtas_mps"], _OUT["theta_rad"]
 _I_ALPHA, _I_ALT = _OUT["alpha_rad"], _OUT["altitude_m"]
@@ -57,13 +58,15 @@ class Monitor:
     is that same function. A monitor with other stop conditions overrides :meth:`compile`.
     """
 
-    alpha_min_rad: float = -10.0 * RAD_PER_DEG  # end of the table's linear range on the negative side
+    alpha_min_rad: float = (
+        -10.0 * RAD_PER_DEG
+    )  # end of the table's linear range on the negative side
     # The airframe's lift-curve table breaks at CL max "near 14-15 deg" (aircraft/b747_ftc/
     # aerodynamics.xml, aero/alpha-lift-rad); beyond 15 deg the wing is stalled.
     alpha_max_rad: float = 15.0 * RAD_PER_DEG
-    altitude_min_m: float = 30.0                 # ground contact imminent (runs start at ~600 m)
-    vtas_max_mps: float = 180.0                  # ~350 kt TAS at low altitude, above the B747's VMO
-    vtas_min_mps: float = 40.0                   # far below a flaps-20 stall speed (~65 m/s at 263 t)
+    altitude_min_m: float = 30.0  # ground contact imminent (runs start at ~600 m)
+    vtas_max_mps: float = 180.0  # ~350 kt TAS at low altitude, above the B747's VMO
+    vtas_min_mps: float = 40.0  # far below a flaps-20 stall speed (~65 m/s at 263 t)
 
     def compile(self):
         """This monitor's check as one function with its limits bound (the loop's per-tick call).
@@ -81,10 +84,14 @@ class Monitor:
         isfinite, reason = math.isfinite, self._reason
 
         def check(outputs, commands):
-            if (a_lo <= outputs[_I_ALPHA] <= a_hi and outputs[_I_ALT] >= h_lo
-                    and v_lo <= outputs[_I_VTAS] <= v_hi and isfinite(sum(outputs) + sum(commands))):
+            if (
+                a_lo <= outputs[_I_ALPHA] <= a_hi
+                and outputs[_I_ALT] >= h_lo
+                and v_lo <= outputs[_I_VTAS] <= v_hi
+                and isfinite(sum(outputs) + sum(commands))
+            ):
                 return None
-            return reason(outputs, commands)      # a limit crossed, or a NaN among the outputs
+            return reason(outputs, commands)  # a limit crossed, or a NaN among the outputs
 
         return check
 
@@ -99,13 +106,19 @@ class Monitor:
 
     def _reason(self, vals, cmds):
         """The words for the first limit crossed (in this order), or None inside the envelope."""
-        if not math.isfinite(sum(vals) + sum(cmds)):   # inf - inf is nan: caught too
+        if not math.isfinite(sum(vals) + sum(cmds)):  # inf - inf is nan: caught too
             return "non-finite plant output or command"
         vtas, alpha, altitude = vals[_I_VTAS], vals[_I_ALPHA], vals[_I_ALT]
         if alpha > self.alpha_max_rad:
-            return f"stall: alpha {math.degrees(alpha):.1f} deg above {math.degrees(self.alpha_max_rad):.0f} deg"
+            return (
+                f"stall: alpha {math.degrees(alpha):.1f} deg above "
+                f"{math.degrees(self.alpha_max_rad):.0f} deg"
+            )
         if alpha < self.alpha_min_rad:
-            return f"alpha {math.degrees(alpha):.1f} deg below {math.degrees(self.alpha_min_rad):.0f} deg"
+            return (
+                f"alpha {math.degrees(alpha):.1f} deg below "
+                f"{math.degrees(self.alpha_min_rad):.0f} deg"
+            )
         if altitude < self.altitude_min_m:
             return f"altitude {altitude:.0f} m below the {self.altitude_min_m:.0f} m floor"
         if vtas > self.vtas_max_mps:
@@ -119,8 +132,8 @@ class Monitor:
 class Flight:
     """What one flight produced.
 
-    ``status`` is ``RunStatus.OK``, ``DIVERGED`` (the monitor stopped it) or ``FAILED`` (the plant raised);
-    ``stop_time_s`` is the time of the last recorded row; ``table`` the recorded rows.
+    ``status`` is ``RunStatus.OK``, ``DIVERGED`` (the monitor stopped it) or ``FAILED`` (the plant
+    raised); ``stop_time_s`` is the time of the last recorded row; ``table`` the recorded rows.
     """
 
     status: RunStatus
@@ -142,7 +155,7 @@ class _FaultTee:
     def __init__(self, plant):
         self._plant = plant
         self.frame = 0
-        self.changes = []                 # (frame, hook name, args), in order
+        self.changes = []  # (frame, hook name, args), in order
 
     def surface_limits(self, surface):
         return self._plant.surface_limits(surface)
@@ -175,55 +188,105 @@ class _RowLayout:
         zero_copy = hasattr(controller, "record_groups")
         self.lead = lead = controller.lead if zero_copy else 0
         rec = self.rec = Recorder(n_ticks)
-        ctrl_names = list(CMD_NAMES)
+        ctrl_names = list(COMMAND_COLUMNS)
         if zero_copy:
             first = None
             for prefix, names, internal in controller.record_groups:
                 group = rec.group(prefix, list(names), internal=internal)
                 first = group if first is None else first
-                if prefix == "ctrl" and not internal and tuple(names) != CMD_NAMES:
+                if prefix == "ctrl" and not internal and tuple(names) != COMMAND_COLUMNS:
                     ctrl_names += list(names)
             # The result starts ``lead`` entries before its first group's column (buffer index
             # lead + column): buffer[first.start : first.start + result_size].
             c_result = slice(first.start, first.start + controller.result_size)
         else:
             diag = list(controller.diagnostic_names)
-            c_result = rec.group("ctrl", list(CMD_NAMES) + diag)
+            c_result = rec.group("ctrl", list(COMMAND_COLUMNS) + diag)
             ctrl_names += diag
-        first_cmd = rec.columns.index(f"ctrl.{CMD_NAMES[0]}")
-        c_ctrl_u = slice(first_cmd, first_cmd + len(CMD_NAMES))
+        first_cmd = rec.columns.index(f"ctrl.{COMMAND_COLUMNS[0]}")
+        c_ctrl_u = slice(first_cmd, first_cmd + len(COMMAND_COLUMNS))
         self.c_plant = rec.group("plant", OUTPUT_NAMES)
         c_meas = rec.group("meas", measured) if noisy else None
         c_filt = rec.group("filt", measured) if filtered else None
-        c_cmd = rec.group("cmd", CMD_NAMES) if faulted else None
+        c_cmd = rec.group("cmd", COMMAND_COLUMNS) if faulted else None
         attrs = tuple(getattr(controller, "recorded_attributes", ()))
         c_attrs = rec.group("ctrl", list(attrs)) if attrs else None
         c_fault = rec.group("fault", ["active"], boolean=True).start
         self.data = rec.allocate()
         self.buf, self.row = rec.staging_row(lead)
         derived_ctrl = [name for name in getattr(controller, "derived_ctrl_names", ())]
-        self.columns = (["time_s", "ref.fpa_rad"] + [f"plant.{s}" for s in OUTPUT_NAMES]
-                        + [f"meas.{s}" for s in measured] + [f"filt.{s}" for s in measured if filtered]
-                        + [f"cmd.{s}" for s in CMD_NAMES]
-                        + [f"ctrl.{s}" for s in ctrl_names] + derived_ctrl + [f"ctrl.{a}" for a in attrs]
-                        + ["fault.active"])
+        self.columns = (
+            ["time_s", "ref.fpa_rad"]
+            + [f"plant.{s}" for s in OUTPUT_NAMES]
+            + [f"meas.{s}" for s in measured]
+            + [f"filt.{s}" for s in measured if filtered]
+            + [f"cmd.{s}" for s in COMMAND_COLUMNS]
+            + [f"ctrl.{s}" for s in ctrl_names]
+            + derived_ctrl
+            + [f"ctrl.{a}" for a in attrs]
+            + ["fault.active"]
+        )
         self.alias = {}
         if not noisy:
             self.alias.update({f"meas.{s}": f"plant.{s}" for s in measured})
         if not faulted:
-            self.alias.update({f"cmd.{s}": f"ctrl.{s}" for s in CMD_NAMES})
+            self.alias.update({f"cmd.{s}": f"ctrl.{s}" for s in COMMAND_COLUMNS})
         # Views of the row, made once: where each producer writes.
         self.out = self._view(self.c_plant)
         self.meas = self._view(c_meas) if noisy else None
         self.filt = self._view(c_filt) if filtered else None
         self.cmd = self._view(c_cmd) if faulted else None
         self.u_ctrl = self._view(c_ctrl_u)
-        self.result = self.buf[c_result.start:c_result.stop] if zero_copy else self._view(c_result)
+        self.result = (
+            self.buf[c_result.start : c_result.stop] if zero_copy else self._view(c_result)
+        )
         self.attrs = tuple((a, lead + c_attrs.start + i) for i, a in enumerate(attrs))
         self.i_fault = lead + c_fault
 
     def _view(self, group):
-        return self.buf[self.lead + group.start:self.lead + group.stop]
+        return self.buf[self.lead + group.start : self.lead + group.stop]
+
+
+def recorded_widths(measured, noisy, faulted, filtered, states, adaptive=False, sliding=1):
+    """Columns per row of a flight of the paper's law as :class:`_RowLayout` lays it out and
+    :func:`_flight_table` builds it: ``{"recorder": ..., "table": ...}`` (float64 values each).
+
+    ``measured``: the measured signals the controller reads (:func:`measured_signals`); ``noisy``,
+    ``faulted``, ``filtered``: the groups recorded only then (``meas.*``, ``cmd.*``, ``filt.*``);
+    ``states``, ``sliding``: the design's states and sliding channels (the paper's: 5, 1);
+    ``adaptive``: the adaptive gain recorded (``ctrl.rho``). The assembly's memory estimate reads
+    it; a change of the layout above changes it here.
+    """
+    n_out, n_cmd, n_meas = len(OUTPUT_NAMES), len(COMMAND_COLUMNS), len(measured)
+    # next.x_r/eps, ctrl commands, sigma, obs_d, v_l, plant, meas?, filt?, cmd?, rho?, fault.active
+    recorder = (
+        2
+        + n_cmd
+        + sliding
+        + states
+        + sliding
+        + n_out
+        + (n_meas if noisy else 0)
+        + (n_meas if filtered else 0)
+        + (n_cmd if faulted else 0)
+        + (1 if adaptive else 0)
+        + 1
+    )
+    # time, ref, plant, meas, filt?, cmd, ctrl commands and sigma, x_r, rho, fault, obs and obs.err
+    # per state, error_norm
+    table = (
+        2
+        + n_out
+        + n_meas
+        + (n_meas if filtered else 0)
+        + n_cmd
+        + n_cmd
+        + sliding
+        + 3
+        + 2 * states
+        + 1
+    )
+    return {"recorder": recorder, "table": table}
 
 
 def _sensor(noise, measured):
@@ -241,9 +304,11 @@ def _sensor(noise, measured):
     normal, k = rng.standard_normal, len(measured)
 
     if not bias.any():
+
         def measure(out):
             return out[idx] + noise_std * normal(k)
     else:
+
         def measure(out):
             return out[idx] + noise_std * normal(k) + bias
 
@@ -251,7 +316,8 @@ def _sensor(noise, measured):
 
 
 def _input_filter(cutoff_hz, period_s, measured=(), signals=None):
-    """The first-order low-pass on the controller's measured inputs, or None when ``cutoff_hz`` is None.
+    """The first-order low-pass on the controller's measured inputs, or None when ``cutoff_hz`` is
+    None.
 
     Each filtered signal ``y`` (after the sensor noise) passes through ``1 / (tau s + 1)`` with
     ``tau = 1 / (2 pi cutoff_hz)``, sampled at the controller period ``period_s`` (s):
@@ -288,7 +354,7 @@ def _input_filter(cutoff_hz, period_s, measured=(), signals=None):
     pole = math.exp(-2.0 * math.pi * float(cutoff_hz) * float(period_s))
     a = np.array([pole if signals is None or name in signals else 0.0 for name in measured])
     b = 1.0 - a
-    x = None                                   # the filter's state, set by the first measurement
+    x = None  # the filter's state, set by the first measurement
 
     def filt(y):
         nonlocal x
@@ -302,14 +368,78 @@ def _input_filter(cutoff_hz, period_s, measured=(), signals=None):
     return filt
 
 
+def _airspeed_filter(tau_s, period_s, measured, inertial_speed, accel_noise=None):
+    """The complementary airspeed filter, or None when ``tau_s`` is None or the controller reads
+    no airspeed.
+
+    Air data at low frequency, inertial at high: ``V_cf' = a + (V_air - V_cf) / tau`` with ``a``
+    the inertial along-track acceleration. With ``a = dV_i/dt + n`` (``V_i`` the inertial
+    along-track speed, ``n`` the accelerometer's noise and bias) and ``z = V_cf - V_i``:
+    ``z' = n + (V_air - V_i - z) / tau``, sampled exactly (zero-order hold) at ``period_s``::
+
+        z[k] = a z[k-1] + (1 - a) (V_air[k] - V_i[k]) + tau (1 - a) n[k],   a = exp(-period_s / tau)
+
+    and ``V_cf[k] = V_i[k] + z[k]``, started at ``z[0] = V_air[0] - V_i[0]``. ``V_air`` is the
+    measured (noisy) airspeed; in still air ``V_air = V_i`` and the filter returns the air data
+    plus the integrated accelerometer error.
+
+    Parameters
+    ----------
+    tau_s : float or None
+        Time constant (s).
+    period_s : float
+        Controller period (s).
+    measured : sequence of str
+        The measured signals of ``y`` (the loop's ``measured``); ``vtas_mps`` is the one replaced.
+    inertial_speed : callable
+        ``() -> float``: the plant's inertial along-track speed (m/s) now.
+    accel_noise : (std_mps2, bias_mps2, seed), optional
+        The accelerometer's white noise (per controller sample), bias and the seed of its own draw
+        stream (the other signals' draws are unchanged by it).
+
+    Returns
+    -------
+    callable or None
+        ``cf(y) -> y'``: ``y`` with its airspeed replaced by ``V_cf`` (a new array).
+    """
+    if tau_s is None or "vtas_mps" not in measured:
+        return None
+    i = list(measured).index("vtas_mps")
+    a = math.exp(-float(period_s) / float(tau_s))
+    gain = float(tau_s) * (1.0 - a)
+    std, bias, seed = accel_noise if accel_noise is not None else (0.0, 0.0, 0)
+    normal = np.random.default_rng([int(seed), 20]).standard_normal
+    z = None
+
+    def cf(y):
+        nonlocal z
+        vi = inertial_speed()
+        y = np.array(y, dtype=float)
+        if z is None:
+            z = y[i] - vi
+        else:
+            z = a * z + (1.0 - a) * (y[i] - vi) + gain * (std * normal() + bias)
+        y[i] = vi + z
+        return y
+
+    return cf
+
+
+def _chain(first, second):
+    """``second(first(y))``, either may be None."""
+    if first is None or second is None:
+        return first or second
+    return lambda y: second(first(y))
+
+
 def _reader(input_names, measured, vtas_ref_mps):
     """``read(vals, y, ref) -> inputs``: the controller's input signals (``input_names`` order, a
     tuple) from the plant outputs ``vals`` (a list, OUTPUT_NAMES order), the measurement ``y`` (the
     ``measured`` signals, noisy, as a list; or None: then read from ``vals``) and the FPA reference
     ``ref`` (rad).
 
-    It runs every tick, so it is compiled into one expression per noise case, e.g.
-    ``(vals[0], ref - vals[4])``: a tuple display costs a fraction of a loop over per-signal functions.
+    It runs every tick, so it is compiled into one expression per noise case, e.g. ``(vals[0], ref -
+    vals[4])``: a tuple display costs a fraction of a loop over per-signal functions.
     """
     pos = {name: i for i, name in enumerate(measured)}
 
@@ -331,7 +461,7 @@ def _reader(input_names, measured, vtas_ref_mps):
 
     compiled = {}
     for noisy in (False, True):
-        body = "".join(f"{expression(name, noisy)}, " for name in input_names)    # "()" for no input
+        body = "".join(f"{expression(name, noisy)}, " for name in input_names)  # "()" for no input
         compiled[noisy] = eval(f"lambda vals, y, ref: ({body})", {"vtas_ref": float(vtas_ref_mps)})
     clean, noisy = compiled[False], compiled[True]
 
@@ -345,7 +475,13 @@ def _reader(input_names, measured, vtas_ref_mps):
 def measured_signals(controller):
     """The measured signals a controller reads (its inputs that are plant outputs, in its order),
     plus those its tracking errors are made of."""
-    names = list(controller.input_names)
+    return measured_of(controller.input_names)
+
+
+def measured_of(input_names):
+    """The measured signals a controller reading ``input_names`` reads (see
+    :func:`measured_signals`): known before it is built."""
+    names = list(input_names)
     wanted = [n for n in names if n in MEASURED_SIGNALS]
     for error, signal in (("fpa_error_rad", "fpa_rad"), ("vtas_error_mps", "vtas_mps")):
         if error in names and signal not in wanted:
@@ -353,9 +489,24 @@ def measured_signals(controller):
     return tuple(wanted)
 
 
-def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=None, lockstep=None,
-        noise=None, monitor=Monitor(), progress=None, vtas_ref_mps=None, input_filter_hz=None,
-        input_filter_signals=None):
+def fly(
+    plant,
+    controller,
+    reference_rad,
+    trim,
+    *,
+    controller_rate_hz,
+    faults=None,
+    lockstep=None,
+    noise=None,
+    monitor=Monitor(),
+    progress=None,
+    vtas_ref_mps=None,
+    input_filter_hz=None,
+    input_filter_signals=None,
+    airspeed_filter_tau_s=None,
+    accel_noise=None,
+):
     """Fly one closed-loop run from the plant's trimmed state.
 
     Parameters
@@ -393,6 +544,12 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     input_filter_signals : sequence of str, optional
         The measured signals the filter acts on (the others reach the controller unfiltered);
         None: every measured signal the controller reads.
+    airspeed_filter_tau_s : float, optional
+        The controller reads the complementary-filtered airspeed (:func:`_airspeed_filter`, time
+        constant in s, from ``plant.inertial_speed_mps()``) in place of the air data, before the
+        input filter; recorded as ``filt.*``. None: the air data.
+    accel_noise : (float, float, int), optional
+        The along-track accelerometer's noise (m/s², per sample), bias (m/s²) and seed.
 
     Returns
     -------
@@ -400,35 +557,77 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     """
     ratio, rem = divmod(plant.rate_hz, int(controller_rate_hz))
     if rem or ratio < 1:
-        raise ValueError(f"controller rate {controller_rate_hz} Hz must divide plant rate {plant.rate_hz} Hz")
+        raise ValueError(
+            f"controller rate {controller_rate_hz} Hz must divide plant rate {plant.rate_hz} Hz"
+        )
     n_ticks = len(reference_rad)
     measured = measured_signals(controller)
     sensor = _sensor(noise, measured)
     filt = _input_filter(input_filter_hz, ratio / plant.rate_hz, measured, input_filter_signals)
-    lay = _RowLayout(n_ticks, controller, measured, noisy=sensor is not None, faulted=faults is not None,
-                     filtered=filt is not None)
+    if airspeed_filter_tau_s is not None:
+        cf = _airspeed_filter(
+            airspeed_filter_tau_s,
+            ratio / plant.rate_hz,
+            measured,
+            plant.inertial_speed_mps,
+            accel_noise,
+        )
+        filt = _chain(cf, filt)
+    lay = _RowLayout(
+        n_ticks,
+        controller,
+        measured,
+        noisy=sensor is not None,
+        faulted=faults is not None,
+        filtered=filt is not None,
+    )
     # The lock-step model is driven open loop by the airframe's positions, so it is computed after
     # the flight from the positions of every frame (at ratio 1 those are the recorded plant.* ones).
-    frame_pos = np.empty(((n_ticks - 1) * ratio + 1, 3)) if lockstep is not None and ratio > 1 else None
+    frame_pos = (
+        np.empty(((n_ticks - 1) * ratio + 1, 3)) if lockstep is not None and ratio > 1 else None
+    )
     tee = None if lockstep is None else _FaultTee(plant)
     vtas_ref = float(trim.vtas_mps if vtas_ref_mps is None else vtas_ref_mps)
-    ref = np.asarray(reference_rad, dtype=float).tolist()     # Python floats: cheaper per tick
+    ref = np.asarray(reference_rad, dtype=float).tolist()  # Python floats: cheaper per tick
 
-    plant.outputs(lay.out)                        # the first measurement sets the initial state
+    plant.outputs(lay.out)  # the first measurement sets the initial state
     y = None if sensor is None else sensor(lay.out)
     read = _reader(controller.input_names, measured, vtas_ref)
     inputs0 = read(lay.out.tolist(), None if y is None else y.tolist(), ref[0])
     zero_copy = hasattr(controller, "record_groups")
     context = None
     try:
-        context = (controller.flight_context(inputs0, result=lay.result) if zero_copy
-                   else controller.new_context(inputs0))
-        control = _control(controller, context, lay, read, zero_copy, sensor, y, ratio / plant.rate_hz,
-                           filt=filt, measured=measured)
-        status, reason, rows = _tick_loop(plant, control, context, lay, ref, ratio, faults=faults,
-                                          fault_target=plant if tee is None else tee, check=monitor.compile(),
-                                          frame_pos=frame_pos, progress=progress)
-    except ControllerFailure as exc:            # the controller could not start its flight
+        context = (
+            controller.flight_context(inputs0, result=lay.result)
+            if zero_copy
+            else controller.new_context(inputs0)
+        )
+        control = _control(
+            controller,
+            context,
+            lay,
+            read,
+            zero_copy,
+            sensor,
+            y,
+            ratio / plant.rate_hz,
+            filt=filt,
+            measured=measured,
+        )
+        status, reason, rows = _tick_loop(
+            plant,
+            control,
+            context,
+            lay,
+            ref,
+            ratio,
+            faults=faults,
+            fault_target=plant if tee is None else tee,
+            check=monitor.compile(),
+            frame_pos=frame_pos,
+            progress=progress,
+        )
+    except ControllerFailure as exc:  # the controller could not start its flight
         status, reason, rows = RunStatus.FAILED, f"controller failure at t = 0.000 s: {exc}", 0
     finally:
         close = getattr(context, "close", None)
@@ -440,15 +639,23 @@ def fly(plant, controller, reference_rad, trim, *, controller_rate_hz, faults=No
     derived = _derived_columns(rows, ratio, plant.rate_hz, reference_rad)
     extra_names, extra = (), None
     if lockstep is not None:
-        positions = lay.data[:rows - 1, lay.c_plant][:, _POS] if frame_pos is None else frame_pos[:(rows - 1) * ratio]
+        positions = (
+            lay.data[: rows - 1, lay.c_plant][:, _POS]
+            if frame_pos is None
+            else frame_pos[: (rows - 1) * ratio]
+        )
         extra_names = [f"linear.{name}" for name in LINEAR_NAMES]
         extra = lockstep.replay(positions, tee.changes)[::ratio][:rows, _LIN]
-    table = _flight_table(lay.rec, lay.columns, derived, lay.alias, controller, context, trim, extra_names, extra)
+    table = _flight_table(
+        lay.rec, lay.columns, derived, lay.alias, controller, context, trim, extra_names, extra
+    )
     stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
     return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
 
 
-def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s, filt=None, measured=()):
+def _control(
+    controller, context, lay, read, zero_copy, sensor, y0, period_s, filt=None, measured=()
+):
     """The controller's part of a tick as one function ``control(vals, out, j, ref) -> commands``
     (absolute, a sequence of 3 floats): measure (noise drawn here, tick 0's draw is ``y0``), record
     the measurement, filter it (``filt`` of :func:`_input_filter`, or None) and record what the
@@ -459,7 +666,7 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s, fi
     for length and copied into the row; a result of the wrong shape is a ControllerFailure.
     """
     meas, result, attrs, buf = lay.meas, lay.result, lay.attrs, lay.buf
-    pending = [y0]                                  # tick 0's measurement, drawn before the flight
+    pending = [y0]  # tick 0's measurement, drawn before the flight
 
     def measure(out):
         """This tick's measurement as a list, recorded as meas.*; None without noise."""
@@ -474,19 +681,25 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s, fi
     read = read.clean if sensor is None and filt is None else read.noisy
     if zero_copy:
         step = controller.stepper(context)
-        if (sensor is None and filt is None
-                and tuple(controller.input_names) == ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")):
+        if (
+            sensor is None
+            and filt is None
+            and tuple(controller.input_names) == ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")
+        ):
+
             def control(vals, out, j, ref):
                 u = step(vals[_I_Q], vals[_I_VTAS], vals[_I_THETA], ref)
                 for name, i in attrs:
                     buf[i] = getattr(context, name)
                 return u
         else:
+
             def control(vals, out, j, ref):
                 u = step(*read(vals, measure(out), ref))
                 for name, i in attrs:
                     buf[i] = getattr(context, name)
                 return u
+
         return control
 
     width = len(result)
@@ -497,8 +710,18 @@ def _control(controller, context, lay, read, zero_copy, sensor, y0, period_s, fi
         try:
             result[:] = res
         except (ValueError, TypeError) as exc:
-            raise ControllerFailure(f"the controller's step returned {len(res) if hasattr(res, '__len__') else res!r} "
-                                    f"values, not {width} (3 commands and {width - 3} diagnostics): {exc}") from None
+            count = len(res) if hasattr(res, "__len__") and not isinstance(res, str) else None
+            what = (
+                f"{count} values, not all of them real numbers"
+                if count == width
+                else f"{res!r}, not {width} values"
+                if count is None
+                else f"{count} values, not {width}"
+            )
+            raise ControllerFailure(
+                f"the controller's step returned {what} (3 commands and {width - 3} "
+                f"diagnostics): {exc}"
+            ) from None
         return res[0], res[1], res[2]
 
     return control
@@ -518,7 +741,9 @@ def _filtered_measure(measure, filt, filt_view, measured):
     return filtered
 
 
-def _tick_loop(plant, control, context, lay, ref, ratio, *, faults, fault_target, check, frame_pos, progress):
+def _tick_loop(
+    plant, control, context, lay, ref, ratio, *, faults, fault_target, check, frame_pos, progress
+):
     """Run the ticks (the order of the module docstring), recording one row per tick into ``lay``.
 
     Every name the tick reads is bound to a local once (this runs ~10^4-10^5 times a flight).
@@ -530,16 +755,21 @@ def _tick_loop(plant, control, context, lay, ref, ratio, *, faults, fault_target
     (status, reason, rows) : str, str, int
     """
     out, buf, data, row = lay.out, lay.buf, lay.data, lay.row
-    surf, pos = out[_SURF], out[_POS]                    # views, made once
+    surf, pos = out[_SURF], out[_POS]  # views, made once
     cmd, u_ctrl, i_fault = lay.cmd, lay.u_ctrl, lay.i_fault
-    read_outputs, set_inputs, step, outputs = plant.read_outputs, plant.set_inputs, plant.step, plant.outputs
+    read_outputs, set_inputs, step, outputs = (
+        plant.read_outputs,
+        plant.set_inputs,
+        plant.step,
+        plant.outputs,
+    )
     apply = None if faults is None else faults.apply
     tee = fault_target if isinstance(fault_target, _FaultTee) else None
     rate_hz = plant.rate_hz
     last = len(ref) - 1
-    buf[i_fault] = was_active = False                   # fault.active: written when it changes
-    vals = out.tolist()                                 # tick 0's outputs, read by fly()
-    k = rows = 0                                        # plant frame counter: t = k / plant.rate_hz
+    buf[i_fault] = was_active = False  # fault.active: written when it changes
+    vals = out.tolist()  # tick 0's outputs, read by fly()
+    k = rows = 0  # plant frame counter: t = k / plant.rate_hz
     try:
         for j in range(len(ref)):
             if j:
@@ -548,7 +778,7 @@ def _tick_loop(plant, control, context, lay, ref, ratio, *, faults, fault_target
             if apply is not None:
                 if tee is not None:
                     tee.frame = k
-                active = apply(k / rate_hz, u_ctrl, surf, fault_target, cmd)[1]    # fills cmd
+                active = apply(k / rate_hz, u_ctrl, surf, fault_target, cmd)[1]  # fills cmd
                 u = cmd.tolist()
                 if active is not was_active:
                     buf[i_fault] = was_active = active
@@ -564,7 +794,7 @@ def _tick_loop(plant, control, context, lay, ref, ratio, *, faults, fault_target
                 for _ in range(ratio):
                     step()
                     k += 1
-            else:                                # keep every frame's starting positions
+            else:  # keep every frame's starting positions
                 for i in range(ratio):
                     if i:
                         outputs(out)
@@ -577,16 +807,32 @@ def _tick_loop(plant, control, context, lay, ref, ratio, *, faults, fault_target
         return RunStatus.FAILED, f"plant failure at t = {k / rate_hz:.3f} s: {exc}", rows
     except ControllerFailure as exc:
         return RunStatus.FAILED, f"controller failure at t = {k / rate_hz:.3f} s: {exc}", rows
+    except BaseException as exc:
+        # A SystemExit, or a KeyboardInterrupt no signal raised, or any other BaseException out
+        # of a flight is code (a user's controller) ending it: a failed flight, its data kept. A
+        # real Ctrl-C (cosim.infra.interrupts saw the signal) and an Exception (a bug) propagate.
+        if isinstance(exc, Exception) or interrupts.signalled(exc):
+            raise
+        return (
+            RunStatus.FAILED,
+            f"flight ended at t = {k / rate_hz:.3f} s by {type(exc).__name__}({exc}) raised "
+            "inside it (not a signal): treated as a controller failure",
+            rows,
+        )
     return RunStatus.OK, "", rows
 
 
 def _derived_columns(rows, ratio, rate_hz, reference_rad):
     """The table columns known without recording them: time and reference."""
-    return {"time_s": np.arange(rows) * ratio / rate_hz,      # exactly k / rate, k = j * ratio
-            "ref.fpa_rad": np.asarray(reference_rad[:rows], dtype=float)}
+    return {
+        "time_s": np.arange(rows) * ratio / rate_hz,  # exactly k / rate, k = j * ratio
+        "ref.fpa_rad": np.asarray(reference_rad[:rows], dtype=float),
+    }
 
 
-def _flight_table(rec, columns, derived, alias, controller, context, trim, extra_names=(), extra=None):
+def _flight_table(
+    rec, columns, derived, alias, controller, context, trim, extra_names=(), extra=None
+):
     """The recorded rows, ``extra`` columns and the controller's derived columns as one DataFrame
     built once from one float array (plus the boolean columns).
 
@@ -624,16 +870,16 @@ def _flight_table(rec, columns, derived, alias, controller, context, trim, extra
         else:
             while stop < len(src) and src[stop] is not None and src[stop] == src[stop - 1] + 1:
                 stop += 1
-            values[:, start:stop] = data[:, src[start]:src[stop - 1] + 1]
+            values[:, start:stop] = data[:, src[start] : src[stop - 1] + 1]
         start = stop
     j = len(floats)
     if len(extra_names):
-        values[:, j:j + len(extra_names)] = extra
+        values[:, j : j + len(extra_names)] = extra
         j += len(extra_names)
     for name, value in trailing.items():
         values[:, j] = value
         j += 1
     table = pd.DataFrame(values, columns=names, copy=False)
-    for name in bools:                        # at their place among the recorded columns
+    for name in bools:  # at their place among the recorded columns
         table.insert(columns.index(name), name, data[:, col[name]] > 0.5)
     return table

@@ -26,7 +26,7 @@ class Recorder:
         self._bool_columns = set()
         self._internal_columns = set()
         self.data = None
-        self.n = 0                      # rows written so far (the loop advances it)
+        self.n = 0  # rows written so far (the loop advances it)
 
     def group(self, prefix, names, boolean=False, internal=False):
         """Reserve columns ``prefix.name`` for each name; returns their slice in :attr:`data`.
@@ -67,7 +67,7 @@ class Recorder:
             ``row`` is ``buffer[lead:]``: column ``i`` of :attr:`data` is ``buffer[lead + i]``.
         """
         buffer = np.full(int(lead) + len(self.columns), np.nan)
-        return buffer, buffer[int(lead):]
+        return buffer, buffer[int(lead) :]
 
     @property
     def bool_columns(self):
@@ -81,14 +81,14 @@ class Recorder:
 
     def column(self, name):
         """View of one column over the rows written so far."""
-        return self.data[:self.n, self.columns.index(name)]
+        return self.data[: self.n, self.columns.index(name)]
 
     def to_frame(self):
         """The rows written so far as a pandas DataFrame (boolean groups as bool columns)."""
         import pandas as pd
 
         kept = [i for i, name in enumerate(self.columns) if name not in self._internal_columns]
-        frame = pd.DataFrame(self.data[:self.n, kept], columns=[self.columns[i] for i in kept])
+        frame = pd.DataFrame(self.data[: self.n, kept], columns=[self.columns[i] for i in kept])
         for name in self._bool_columns - self._internal_columns:
             frame[name] = frame[name].to_numpy() > 0.5
         return frame

@@ -1,9 +1,9 @@
 """Flight-path-angle references: the paper's series of 3-degree commands and a command prefilter.
 
-The seed paper (Section 4.1) flies "a series of 3-deg flight path angle (FPA) commands ... to increase
-the altitude" at constant airspeed. An unfiltered 3-degree step asks the controller for about 20
-degrees of stabilizer at once (through the feedforward L_r r_2 and the sigma integral), so the raw
-step series passes through a prefilter before the controller sees it:
+The seed paper (Section 4.1) flies "a series of 3-deg flight path angle (FPA) commands ... to
+increase the altitude" at constant airspeed. An unfiltered 3-degree step asks the controller for
+about 20 degrees of stabilizer at once (through the feedforward L_r r_2 and the sigma integral), so
+the raw step series passes through a prefilter before the controller sees it:
 
 - ``second_order`` (default): critically damped, H(s) = 1 / (tau s + 1)^2 — no overshoot, continuous
   rate; a step of size A reaches 0.59 A at t = 2 tau and its rate peaks at A / (e tau) at t = tau.
@@ -24,7 +24,9 @@ import math
 import numpy as np
 
 from cosim.config.reference import FpaStep, ReferenceSpec, paper_fpa_series  # noqa: F401 (re-exported)
-from cosim.infra.units import RAD_PER_DEG, TIME_EPS_S as _TIME_EPS_S
+from cosim.infra.units import RAD_PER_DEG
+from cosim.infra.units import TIME_EPS_S as _TIME_EPS_S
+
 
 def prefilter_matrices(kind, tau_s, dt_s):
     """Exact zero-order-hold discretization of the prefilter.

@@ -1,10 +1,11 @@
-"""The paper's ISM/UIO controller as an FMI 2.0 co-simulation slave (pythonfmu), its design baked in.
+"""The paper's ISM/UIO controller as an FMI 2.0 co-simulation slave (pythonfmu), its design baked
+in.
 
 Shipped inside the FMU that ``python -m cosim export-fmu`` writes; it imports numpy and pythonfmu
 only (never cosim), and reads everything it computes with from its resources folder:
 
 * ``ism_uio_design.npz``: the controller's folded matrices and scalars, float64 exactly as the
-  exporter's ``cosim.controllers.ism_uio.Controller`` holds them (``M``, ``u_nl``, ``z0_map``,
+  exporter's ``cosim.controllers.ism_uio.IsmUioController`` holds them (``M``, ``u_nl``, ``z0_map``,
   ``rho``, ``delta``, ``eps0``, ``eps_gain``, the adaptive gains of (47) and (50), the rate);
 * ``ism_uio_provenance.json``: what the design is and where it came from (design hash, gains, trim,
   rate, cosim version, git revision), also shown in modelDescription.xml.
@@ -42,18 +43,41 @@ DESIGN_FILE = "ism_uio_design.npz"
 PROVENANCE_FILE = "ism_uio_provenance.json"
 #: Arrays and scalars of DESIGN_FILE.
 ARRAY_KEYS = ("M", "u_nl", "z0_map")
-SCALAR_KEYS = ("rate_hz", "n", "l", "rho", "delta", "eps0", "eps_gain", "adaptive_on",
-               "delta_a", "norm_GC", "norm_GCA", "p0", "eta", "lambda_0",
-               "q_trim_rad_s", "vtas_trim_mps", "theta_trim_rad", "fpa_trim_rad",
-               "elevator_trim_rad", "stabilizer_trim_rad", "epr_trim")
+SCALAR_KEYS = (
+    "rate_hz",
+    "n",
+    "l",
+    "rho",
+    "delta",
+    "eps0",
+    "eps_gain",
+    "adaptive_on",
+    "delta_a",
+    "norm_GC",
+    "norm_GCA",
+    "p0",
+    "eta",
+    "lambda_0",
+    "q_trim_rad_s",
+    "vtas_trim_mps",
+    "theta_trim_rad",
+    "fpa_trim_rad",
+    "elevator_trim_rad",
+    "stabilizer_trim_rad",
+    "epr_trim",
+)
 #: Inputs in the order of the step's arguments, and the commands in the order of the result.
-INPUTS = (("q_rad_s", "measured pitch rate (rad/s)"),
-          ("vtas_mps", "measured true airspeed (m/s)"),
-          ("theta_rad", "measured pitch attitude (rad)"),
-          ("fpa_ref_rad", "flight-path-angle reference (rad)"))
-COMMANDS = (("elevator_cmd_rad", "elevator command, absolute (rad), held over the next period"),
-            ("stabilizer_cmd_rad", "stabilizer command, absolute (rad), held over the next period"),
-            ("epr_cmd", "engine pressure ratio command, absolute, held over the next period"))
+INPUTS = (
+    ("q_rad_s", "measured pitch rate (rad/s)"),
+    ("vtas_mps", "measured true airspeed (m/s)"),
+    ("theta_rad", "measured pitch attitude (rad)"),
+    ("fpa_ref_rad", "flight-path-angle reference (rad)"),
+)
+COMMANDS = (
+    ("elevator_cmd_rad", "elevator command, absolute (rad), held over the next period"),
+    ("stabilizer_cmd_rad", "stabilizer command, absolute (rad), held over the next period"),
+    ("epr_cmd", "engine pressure ratio command, absolute, held over the next period"),
+)
 #: A doStep is of the baked period when within this fraction of it (t_{k+1} - t_k of an importer
 #: counting k / rate_hz differs from 1 / rate_hz by rounding only, ~1e-13 relative).
 STEP_RTOL = 1e-9
@@ -82,9 +106,12 @@ class IsmUio(Fmi2Slave):
         self._rho, self._delta = float(scalars["rho"]), float(scalars["delta"])
         self._eps0, self._eps_gain = float(scalars["eps0"]), float(scalars["eps_gain"])
         self._adaptive = bool(scalars["adaptive_on"])
-        self._ad = {k: float(scalars[k]) for k in ("delta_a", "norm_GC", "norm_GCA", "p0", "eta", "lambda_0")}
+        self._ad = {
+            k: float(scalars[k])
+            for k in ("delta_a", "norm_GC", "norm_GCA", "p0", "eta", "lambda_0")
+        }
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=self._dt)
-        self._step = None                  # bound at the first doStep, from its inputs
+        self._step = None  # bound at the first doStep, from its inputs
 
         # Inputs start at the trim the design was made about; outputs at the trim commands.
         self.q_rad_s = float(scalars["q_trim_rad_s"])
@@ -94,18 +121,31 @@ class IsmUio(Fmi2Slave):
         self.elevator_cmd_rad = float(scalars["elevator_trim_rad"])
         self.stabilizer_cmd_rad = float(scalars["stabilizer_trim_rad"])
         self.epr_cmd = float(scalars["epr_trim"])
-        self._sigma_names = ("sigma",) if self._l == 1 else tuple(f"sigma{i}" for i in range(self._l))
+        self._sigma_names = (
+            ("sigma",) if self._l == 1 else tuple(f"sigma{i}" for i in range(self._l))
+        )
         for name in self._sigma_names:
             setattr(self, name, 0.0)
         for name, text in INPUTS:
             self.register_variable(Real(name, causality=Fmi2Causality.input, description=text))
         for name, text in COMMANDS:
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.discrete, description=text))
+            self.register_variable(
+                Real(
+                    name,
+                    causality=Fmi2Causality.output,
+                    variability=Fmi2Variability.discrete,
+                    description=text,
+                )
+            )
         for i, name in enumerate(self._sigma_names):
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.discrete,
-                                        description=f"switching function (65), surface {i}, at the step's start"))
+            self.register_variable(
+                Real(
+                    name,
+                    causality=Fmi2Causality.output,
+                    variability=Fmi2Variability.discrete,
+                    description=f"switching function (65), surface {i}, at the step's start",
+                )
+            )
 
     def to_xml(self, model_options=None):
         """The model description, its generationTool naming cosim (pythonfmu names itself)."""
@@ -123,36 +163,40 @@ class IsmUio(Fmi2Slave):
         x = np.empty(n + l + 2)
         x[:-1] = self._z0_map @ np.array([q, vtas, theta, 0.0, 1.0])
         x[-1] = self._eps0
-        w[:n + l + 2] = x
+        w[: n + l + 2] = x
         return w, np.empty(self._M.shape[0])
 
     def _stepper(self, w, res):
-        """Controller.stepper (and Controller._adaptive_gain) on (w, res), operation for operation."""
+        """Controller.stepper (and Controller._adaptive_gain) on (w, res), operation for
+        operation."""
         n, l = self._n, self._l
         nx = n + l + 1
-        w_state, res_state = w[:nx + 1], res[:nx + 1]
+        w_state, res_state = w[: nx + 1], res[: nx + 1]
         i_q, i_v, i_th, i_ref = nx + 1, nx + 2, nx + 3, nx + 4
         i_u0, i_u1, i_s = nx + 1, nx + 2, nx + 4
-        u_view = res[nx + 1:nx + 4]
-        u_sigma = res[nx + 1:nx + 5]
-        sigma = res[i_s:i_s + l]
+        u_view = res[nx + 1 : nx + 4]
+        u_sigma = res[nx + 1 : nx + 5]
+        sigma = res[i_s : i_s + l]
         dot = self._M.dot
         rho_fixed, delta, u_nl = self._rho, self._delta, self._u_nl
         e, st = float(u_nl[0, 0]), float(u_nl[1, 0])
         scalar = l == 1
         adapt = None
         if self._adaptive:
-            x_hat = res[nx + 4 + l:nx + 4 + l + n]
-            v_l = res[nx + 4 + l + n:]
+            x_hat = res[nx + 4 + l : nx + 4 + l + n]
+            v_l = res[nx + 4 + l + n :]
             ad = self._ad
             delta_a, norm_GC, norm_GCA = ad["delta_a"], ad["norm_GC"], ad["norm_GCA"]
             p0, eta, lambda_0, eps_gain = ad["p0"], ad["eta"], ad["lambda_0"], self._eps_gain
 
             def adapt():
                 xh_norm = math.sqrt(float(x_hat @ x_hat))
-                rho = (delta_a * norm_GC * xh_norm + math.sqrt(float(v_l @ v_l))
-                       + float(w[nx]) * (norm_GCA + delta_a * norm_GC) / p0
-                       + eta) / (1.0 - lambda_0)
+                rho = (
+                    delta_a * norm_GC * xh_norm
+                    + math.sqrt(float(v_l @ v_l))
+                    + float(w[nx]) * (norm_GCA + delta_a * norm_GC) / p0
+                    + eta
+                ) / (1.0 - lambda_0)
                 res[nx] += eps_gain * xh_norm
                 return rho
 
@@ -175,7 +219,7 @@ class IsmUio(Fmi2Slave):
             else:
                 if rho != 0.0:
                     s_norm = math.sqrt(float(sigma @ sigma))
-                    res[i_u0:i_u0 + 3] += u_nl @ (sigma * (-rho / (s_norm + delta)))
+                    res[i_u0 : i_u0 + 3] += u_nl @ (sigma * (-rho / (s_norm + delta)))
                 u0, u1, u2 = u_view.tolist()
                 sig = tuple(sigma.tolist())
             w_state[:] = res_state
@@ -183,17 +227,27 @@ class IsmUio(Fmi2Slave):
 
         return step
 
-    # -- FMI -----------------------------------------------------------------------------------------
+    # -- FMI
+    # -----------------------------------------------------------------------------------------
     def do_step(self, current_time, step_size):
         if not abs(step_size - self._dt) <= STEP_RTOL * self._dt:
-            self.log(f"doStep at t = {current_time!r} s with step size {step_size!r} s: this FMU is a "
-                     f"controller sampled at {self._rate_hz} Hz and steps by 1/{self._rate_hz} s = "
-                     f"{self._dt!r} s only; nothing computed", Fmi2Status.error)
+            self.log(
+                f"doStep at t = {current_time!r} s with step size {step_size!r} s: this FMU is a "
+                f"controller sampled at {self._rate_hz} Hz and steps by 1/{self._rate_hz} s = "
+                f"{self._dt!r} s only; nothing computed",
+                Fmi2Status.error,
+            )
             return False
         if self._step is None:
-            self._step = self._stepper(*self._initial_context(self.q_rad_s, self.vtas_mps, self.theta_rad))
-        u0, u1, u2, sig = self._step(float(self.q_rad_s), float(self.vtas_mps), float(self.theta_rad),
-                                     float(self.fpa_ref_rad))
+            self._step = self._stepper(
+                *self._initial_context(self.q_rad_s, self.vtas_mps, self.theta_rad)
+            )
+        u0, u1, u2, sig = self._step(
+            float(self.q_rad_s),
+            float(self.vtas_mps),
+            float(self.theta_rad),
+            float(self.fpa_ref_rad),
+        )
         self.elevator_cmd_rad = u0
         self.stabilizer_cmd_rad = u1
         self.epr_cmd = u2
