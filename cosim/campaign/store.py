@@ -1,12 +1,13 @@
-"""Resumable campaign results: one JSON file per finished run, merged atomically into results.parquet.
+"""Resumable campaign results: one JSON file per finished run, merged atomically into
+results.parquet.
 
 Layout of a campaign folder::
 
-    campaign.json        the campaign as parsed, provenance, state ("running", "complete", "interrupted")
-    results/<run_id>.json  one row per finished run (written atomically as the run finishes)
-    results.parquet      every current row, in campaign order (rewritten atomically)
-    runs/<run_id>/       a run's own folder, kept only with keep_time_series = true
-    report.html          envelope figures
+    campaign.json        the campaign as parsed, provenance, state ("running", "complete",
+    "interrupted") results/<run_id>.json  one row per finished run (written atomically as the run
+    finishes) results.parquet      every current row, in campaign order (rewritten atomically)
+    runs/<run_id>/       a run's own folder, kept only with keep_time_series = true report.html
+    envelope figures
 
 A row counts as done on a rerun when its file exists with the same ``campaign_hash`` (and, checked
 by the caller, the same per-run ``scenario_hash``); a row whose worker was lost is run again (the
@@ -38,7 +39,7 @@ class ResultStore:
         self.out_dir = Path(out_dir)
         self.results_dir = self.out_dir / "results"
         self.campaign_hash = campaign_hash
-        self._cache = None   # run_id -> row; read from disk once, then kept up to date by record()
+        self._cache = None  # run_id -> row; read from disk once, then kept up to date by record()
 
     @property
     def parquet_path(self):
@@ -59,9 +60,11 @@ class ResultStore:
         self._rows()[row["run_id"]] = row
 
     def merge(self, run_ids):
-        """Write ``results.parquet`` with the current rows of ``run_ids`` (in that order); return the table.
+        """Write ``results.parquet`` with the current rows of ``run_ids`` (in that order); return
+        the table.
 
-        Runs without a row yet are left out, so the file is complete as far as it goes at any moment.
+        Runs without a row yet are left out, so the file is complete as far as it goes at any
+        moment.
         """
         found = self._rows()
         rows = [found[rid] for rid in run_ids if rid in found]
@@ -79,8 +82,12 @@ class ResultStore:
                 try:
                     row = json.loads(path.read_text(encoding="utf-8"))
                 except (OSError, json.JSONDecodeError):
-                    continue   # not ours or unreadable: the run is simply not done
-                if isinstance(row, dict) and row.get("campaign_hash") == self.campaign_hash and "run_id" in row:
+                    continue  # not ours or unreadable: the run is simply not done
+                if (
+                    isinstance(row, dict)
+                    and row.get("campaign_hash") == self.campaign_hash
+                    and "run_id" in row
+                ):
                     self._cache[row["run_id"]] = row
         return self._cache
 
@@ -91,13 +98,19 @@ def _write_parquet_atomic(table, path):
 
 
 def _consistent_columns(table):
-    """A column whose values mix kinds (numbers and text, say) is stored as text, so parquet takes it."""
+    """A column whose values mix kinds (numbers and text, say) is stored as text, so parquet takes
+    it."""
     table = table.copy()
     for name in table.columns:
         if table[name].dtype != object:
             continue
         values = table[name].dropna()
-        kinds = {bool if isinstance(v, bool) else float if isinstance(v, (int, float)) else type(v) for v in values}
+        kinds = {
+            bool if isinstance(v, bool) else float if isinstance(v, (int, float)) else type(v)
+            for v in values
+        }
         if len(kinds) > 1:
-            table[name] = table[name].map(lambda v: v if v is None or (isinstance(v, float) and v != v) else str(v))
+            table[name] = table[name].map(
+                lambda v: v if v is None or (isinstance(v, float) and v != v) else str(v)
+            )
     return table

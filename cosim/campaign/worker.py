@@ -20,25 +20,6 @@ BASE_COLUMNS = ("run_id", "status", "reason", "worker_lost")
 #: Columns that say how a run was executed rather than what it computed (differ between executors).
 EXECUTION_COLUMNS = ("wall_s", "cpu_s", "worker")
 
-#: Twins per worker process: enough for a grid whose runs change twin every few rows.
-TWINS_KEPT = 2
-_twins = None
-
-
-def worker_twins():
-    """This worker process's :class:`cosim.runs.runner.TwinCache`, created at its first run.
-
-    A campaign's runs differ mostly in their faults, so runs executed one after the other by one
-    worker share their fault-free twin; the cache lives as long as the worker process (a local pool
-    process, or a Dask worker, whose threads share it).
-    """
-    global _twins
-    if _twins is None:
-        from cosim.runs.runner import TwinCache
-
-        _twins = TwinCache(max_entries=TWINS_KEPT)
-    return _twins
-
 
 def without_execution_columns(table):
     """A results table without the columns that may differ between executors (timing, worker)."""
@@ -48,25 +29,32 @@ def without_execution_columns(table):
 def make_task(campaign, run, out_dir, design=None):
     """The picklable task for one run of ``campaign`` (a spec.Campaign) writing under ``out_dir``.
 
-    ``design`` is the run's design as :func:`cosim.runs.runner.load_design` returns it, built once in the
-    parent for every run that flies it (see :func:`designs_for`); None lets the worker load it.
+    ``design`` is the run's design as :func:`cosim.runs.assemble.load_design` returns it, built once
+    in the parent for every run that flies it (see :func:`designs_for`); None lets the worker load
+    it.
     """
-    return {"run_id": run.run_id, "values": dict(run.values), "scenario": str(campaign.scenario_path),
-            "overrides": dict(campaign.overrides), "run_dir": str(Path(out_dir).resolve() / "runs" / run.run_id),
-            "keep_time_series": campaign.keep_time_series, "campaign_hash": campaign.campaign_hash,
-            "design": design}
+    return {
+        "run_id": run.run_id,
+        "values": dict(run.values),
+        "scenario": str(campaign.scenario_path),
+        "overrides": dict(campaign.overrides),
+        "run_dir": str(Path(out_dir).resolve() / "runs" / run.run_id),
+        "keep_time_series": campaign.keep_time_series,
+        "campaign_hash": campaign.campaign_hash,
+        "design": design,
+    }
 
 
 def designs_for(campaign, runs):
-    """``run_id -> design`` (the triple of :func:`cosim.runs.runner.load_design`) for ``runs``, each distinct
-    design built once.
+    """``run_id -> design`` (the :class:`~cosim.runs.assemble.Design` of
+    :func:`cosim.runs.assemble.load_design`) for ``runs``, each distinct design built once.
 
-    Workers then need neither the design code nor its imports (cvxpy, python-control: ~1 s per worker
-    process). A run whose scenario or design cannot be loaded here gets None, and its worker fails it
-    with the reason, as it would have anyway.
+    Workers then need neither the design code nor its imports (cvxpy, python-control: ~1 s per
+    worker process). A run whose scenario or design cannot be loaded here gets None, and its worker
+    fails it with the reason, as it would have anyway.
     """
-    from cosim.runs.runner import design_key, load_design
     from cosim.config.scenario import load_scenario
+    from cosim.runs.assemble import design_key, load_design
 
     built, out = {}, {}
     for run in runs:
@@ -87,34 +75,36 @@ def execute_run(task):
     Returns
     -------
     dict
-        ``run_id``, each varied value under its scenario key, ``status`` and ``reason`` (from the run,
-        or ``RunStatus.FAILED`` and the exception when the run could not be flown; plain text), ``worker_lost`` (False
-        here), ``scenario_hash`` (the run's scenario as parsed, defaults included), every metric flattened (:func:`metrics_columns`), ``wall_s`` (wall-clock seconds of
-        this run in this worker) and ``worker`` (``hostname:pid``).
+        ``run_id``, each varied value under its scenario key, ``status`` and ``reason`` (from the
+        run, or ``RunStatus.FAILED`` and the exception when the run could not be flown; plain text),
+        ``worker_lost`` (False here), ``scenario_hash`` (the run's scenario as parsed, defaults
+        included), every metric flattened (:func:`metrics_columns`), ``wall_s`` (wall-clock seconds
+        of this run in this worker) and ``worker`` (``hostname:pid``).
     """
     started, cpu_started = time.perf_counter(), time.process_time()
     row = base_row(task)
     run_dir = Path(task["run_dir"])
     try:
-        from cosim.runs.runner import measure_scenario, run_scenario
         from cosim.config.scenario import load_scenario
+        from cosim.runs.runner import fly_and_score, run_scenario, worker_twins
 
         scenario = load_scenario(task["scenario"], {**task["overrides"], **task["values"]})
         row["scenario_hash"] = scenario.hash
         if run_dir.exists():
-            shutil.rmtree(run_dir)   # a leftover of an interrupted attempt
+            shutil.rmtree(run_dir)  # a leftover of an interrupted attempt
         design, twins = task.get("design"), worker_twins()
-        if task["keep_time_series"]:   # the campaign has its own bar: none per run
-            result = run_scenario(scenario, run_dir, progress=False, write_report=False, design=design,
-                                  twins=twins)
+        if task["keep_time_series"]:  # the campaign has its own bar: none per run
+            result = run_scenario(
+                scenario, run_dir, progress=False, write_report=False, design=design, twins=twins
+            )
             status, reason, metrics = result.status, result.reason, result.metrics
-        else:                          # only the row is kept: no run folder to write and delete
-            flown, metrics = measure_scenario(scenario, progress=False, design=design, twins=twins)
+        else:  # only the row is kept: no run folder to write and delete
+            flown, metrics = fly_and_score(scenario, progress=False, design=design, twins=twins)
             status, reason = flown.outcome.status, flown.outcome.reason
         row["status"] = str(status)
         row["reason"] = "" if reason is None else str(reason)
         metrics = {k: v for k, v in (metrics or {}).items() if k not in ("status", "reason")}
-        row.update(metrics_columns(metrics))   # status and reason are the run's, already in the row
+        row.update(metrics_columns(metrics))  # status and reason are the run's, already in the row
     except Exception as exc:  # a crashed run is a recorded result; the campaign goes on
         row["status"] = RunStatus.FAILED.value
         row["reason"] = f"{type(exc).__name__}: {exc}"
@@ -126,24 +116,38 @@ def execute_run(task):
 
 def base_row(task):
     """The columns a row has before its run: the id and the varied values."""
-    return {"run_id": task["run_id"], **task["values"], "status": "", "reason": "", "worker_lost": False}
+    return {
+        "run_id": task["run_id"],
+        # a list-valued key's value as JSON text, so it fits a parquet column and groups
+        **{k: json.dumps(v) if isinstance(v, list) else v for k, v in task["values"].items()},
+        "status": "",
+        "reason": "",
+        "worker_lost": False,
+    }
 
 
 def failure_row(task, reason, worker="", wall_s=math.nan, worker_lost=False):
     """The row of a run that produced no result of its own (worker lost, task not executable)."""
     row = base_row(task)
-    row.update(status=RunStatus.FAILED.value, reason=reason, worker_lost=bool(worker_lost), wall_s=float(wall_s),
-               cpu_s=math.nan, worker=worker)
+    row.update(
+        status=RunStatus.FAILED.value,
+        reason=reason,
+        worker_lost=bool(worker_lost),
+        wall_s=float(wall_s),
+        cpu_s=math.nan,
+        worker=worker,
+    )
     return row
 
 
 def metrics_columns(metrics, prefix=""):
-    """Nested metrics (as in ``metrics.json``) -> flat ``{dotted.name: scalar}``, every value kept: the
-    metric columns of a campaign's ``results.parquet`` (the nightly's trend keeps the numbers only:
-    :func:`cosim.nightly.history.numeric_metrics`).
+    """Nested metrics (as in ``metrics.json``) -> flat ``{dotted.name: scalar}``, every value kept:
+    the metric columns of a campaign's ``results.parquet`` (the nightly's trend keeps the numbers
+    only: :func:`cosim.nightly.history.numeric_metrics`).
 
-    The ``thresholds`` table becomes ``threshold.<name>.<field>`` (e.g. ``threshold.fpa_rmse_deg.pass``);
-    lists and other non-scalars become JSON text so every value fits a parquet column.
+    The ``thresholds`` table becomes ``threshold.<name>.<field>`` (e.g.
+    ``threshold.fpa_rmse_deg.pass``); lists and other non-scalars become JSON text so every value
+    fits a parquet column.
     """
     flat = {}
     for key, value in metrics.items():
@@ -155,7 +159,7 @@ def metrics_columns(metrics, prefix=""):
         elif value is None or isinstance(value, (bool, int, float, str)):
             flat[name] = value
         elif hasattr(value, "item") and getattr(value, "ndim", 1) == 0:
-            flat[name] = value.item()   # a numpy scalar
+            flat[name] = value.item()  # a numpy scalar
         else:
             flat[name] = json.dumps(value, default=str)
     return flat

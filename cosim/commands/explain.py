@@ -1,33 +1,48 @@
 """``python -m cosim explain RUN_DIR [--workers N] [--scheduler ADDR] [--horizon S]``.
 
-Flies the assumption ladder of a finished run and writes ``explain.json``, ``explain.parquet`` and the
-report's "Explaining the gap" section into the run folder. Exit status 0, or 2 on bad input (nothing
-written).
+Flies the assumption ladder of a finished run and writes ``explain.json``, ``explain.parquet`` and
+the report's "Explaining the gap" section into the run folder. Exit status 0, or 2 on bad input
+(nothing written).
 """
 
 from pathlib import Path
 
 
 def add_horizon_argument(parser):
-    from cosim.explain.run import DEFAULT_HORIZON_S
+    from cosim.explain.explanation import DEFAULT_HORIZON_S
 
-    parser.add_argument("--horizon", type=float, default=DEFAULT_HORIZON_S, metavar="S",
-                        help="H (s) of the re-initialized linear prediction, restarted from the airframe's "
-                             f"state every H seconds (default {DEFAULT_HORIZON_S:g})")
+    parser.add_argument(
+        "--horizon",
+        type=float,
+        default=DEFAULT_HORIZON_S,
+        metavar="S",
+        help="H (s) of the re-initialized linear prediction, restarted from the airframe's "
+        f"state every H seconds (default {DEFAULT_HORIZON_S:g})",
+    )
 
 
 def add_workers_argument(parser, prefix=""):
-    parser.add_argument("--workers", type=int, default=1,
-                        help=f"{prefix}local worker processes for the ladder's flights (default 1: in this process; "
-                             "a 60 s run's 17 rungs fly in ~5 s, less than starting workers costs; more pays "
-                             "for long flights); ignored with --scheduler")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help=f"{prefix}local worker processes for the ladder's flights (default 1: in this "
+        "process; "
+        "a 60 s run's 17 rungs fly in ~5 s, less than starting workers costs; more pays "
+        "for long flights); ignored with --scheduler",
+    )
 
 
 def add_arguments(parser):
-    parser.add_argument("run_dir", type=Path, help="a run folder (cosim run's output), e.g. reports/runs/loe")
+    parser.add_argument(
+        "run_dir", type=Path, help="a run folder (cosim run's output), e.g. reports/runs/loe"
+    )
     add_workers_argument(parser)
-    parser.add_argument("--scheduler", default=None,
-                        help="address of a running Dask scheduler (tcp://host:port): fly the rungs there")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler (tcp://host:port): fly the rungs there",
+    )
     add_horizon_argument(parser)
     parser.add_argument("--no-report", action="store_true", help="do not rewrite report.html")
 
@@ -49,26 +64,40 @@ def summary_lines(explain):
         dominant, share = dominant_share(data)
         total = data["total"]["fpa_max_gap_deg"]
         head = f"{title}: total FPA gap {total:.3g} deg (max); dominant effect: "
-        lines.append(head + (f"{dominant} ({100 * share:.0f} % of the FPA RMS gaps)" if dominant else "none"))
+        lines.append(
+            head + (f"{dominant} ({100 * share:.0f} % of the FPA RMS gaps)" if dominant else "none")
+        )
         for e in data["effects"]:
             share_text = "n/a" if e["share"] is None else f"{100 * e['share']:.1f} %"
-            lines.append(f"  {e['name']:<18} FPA max {e['fpa_max_gap_deg']:.3g} deg, RMS {e['fpa_rms_gap_deg']:.3g} deg,"
-                         f" share {share_text}")
+            lines.append(
+                f"  {e['name']:<18} FPA max {e['fpa_max_gap_deg']:.3g} deg, RMS "
+                f"{e['fpa_rms_gap_deg']:.3g} deg,"
+                f" share {share_text}"
+            )
     r = explain["reinitialized"]
-    lines.append(f"re-initialized every {r['horizon_s']:g} s: FPA max {r['fpa_max_gap_deg']:.3g} deg "
-                 f"(open loop {r['open_loop']['fpa_max_gap_deg']:.3g} deg)")
+    lines.append(
+        f"re-initialized every {r['horizon_s']:g} s: FPA max {r['fpa_max_gap_deg']:.3g} deg "
+        f"(open loop {r['open_loop']['fpa_max_gap_deg']:.3g} deg)"
+    )
     t = explain["timing"]
-    lines.append(f"{t['flights']} flights in {t['wall_s']:.1f} s ({t['executor'].get('kind')}, "
-                 f"{t['executor'].get('workers')} workers)")
+    lines.append(
+        f"{t['flights']} flights in {t['wall_s']:.1f} s ({t['executor'].get('kind')}, "
+        f"{t['executor'].get('workers')} workers)"
+    )
     return lines
 
 
 def main(args):
-    from cosim.explain.run import explain_run
+    from cosim.explain.explanation import explain_run
 
     check_workers(args.workers)
-    explain = explain_run(args.run_dir, workers=args.workers, scheduler=args.scheduler, horizon_s=args.horizon,
-                          write_report=not args.no_report)
+    explain = explain_run(
+        args.run_dir,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        horizon_s=args.horizon,
+        write_report=not args.no_report,
+    )
     for line in summary_lines(explain):
         print(line)
     print(f"explain: {args.run_dir / 'explain.json'}")

@@ -8,7 +8,9 @@ file (e.g. taplo: ``#:schema ./scenario.schema.json`` on a scenario's first line
 
 
 def add_arguments(parser):
-    parser.add_argument("file_kind", choices=("scenario", "campaign"), help="which file's schema to print")
+    parser.add_argument(
+        "file_kind", choices=("scenario", "campaign"), help="which file's schema to print"
+    )
 
 
 def main(args):

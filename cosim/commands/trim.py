@@ -1,4 +1,5 @@
-"""``python -m cosim trim [--aircraft NAME] [--mass-kg M] [--vtas-mps V] [--altitude-m H] [--json FILE]``.
+"""``python -m cosim trim [--aircraft NAME] [--mass-kg M] [--vtas-mps V] [--altitude-m H] [--json
+FILE]``.
 
 Trims the JSBSim airframe (default: the paper's design point) and prints the trim state. Exit status
 0 on success, 2 when the trim fails (TrimError) or the input is bad.
@@ -8,11 +9,15 @@ from cosim.infra.units import DEG_PER_RAD
 
 
 def add_arguments(parser):
-    parser.add_argument("--aircraft", default="b747_ftc", help="airframe folder under aircraft/ (default b747_ftc)")
+    parser.add_argument(
+        "--aircraft", default="b747_ftc", help="airframe folder under aircraft/ (default b747_ftc)"
+    )
     parser.add_argument("--mass-kg", type=float, default=263000.0)
     parser.add_argument("--vtas-mps", type=float, default=92.6)
     parser.add_argument("--altitude-m", type=float, default=600.0)
-    parser.add_argument("--json", metavar="FILE", default=None, help="also write the trim point as JSON")
+    parser.add_argument(
+        "--json", metavar="FILE", default=None, help="also write the trim point as JSON"
+    )
 
 
 def trim_lines(trim):
@@ -38,10 +43,15 @@ def main(args):
     with JSBSimPlant(aircraft=args.aircraft) as plant:
         trim = plant.trim(mass_kg=args.mass_kg, vtas_mps=args.vtas_mps, altitude_m=args.altitude_m)
         info = plant.airframe_info()
-    print(f"trim of aircraft/{args.aircraft} (JSBSim longitudinal trim, pitch trim on the stabilizer, "
-          f"flaps {info['flap_deg']:g}, gear up)")
+    print(
+        f"trim of aircraft/{args.aircraft} (JSBSim longitudinal trim, pitch trim on the "
+        "stabilizer, "
+        f"flaps {info['flap_deg']:g}, gear up)"
+    )
     for line in trim_lines(trim):
         print("  " + line)
     if args.json:
-        write_json_atomic(args.json, {"aircraft": args.aircraft, "trim": trim.to_dict(), "airframe": info})
+        write_json_atomic(
+            args.json, {"aircraft": args.aircraft, "trim": trim.to_dict(), "airframe": info}
+        )
     return 0

@@ -53,7 +53,9 @@ def gaps(a, b, signals=tuple(_GAP_SIGNALS)):
         diff = np.asarray(a[signal], dtype=float) - np.asarray(b[signal], dtype=float)
         diff = np.abs(diff[np.isfinite(diff)]) * scale
         out[f"{name}_max_gap_{unit}"] = float(diff.max()) if diff.size else math.nan
-        out[f"{name}_rms_gap_{unit}"] = float(np.sqrt(np.mean(diff * diff))) if diff.size else math.nan
+        out[f"{name}_rms_gap_{unit}"] = (
+            float(np.sqrt(np.mean(diff * diff))) if diff.size else math.nan
+        )
     return out
 
 

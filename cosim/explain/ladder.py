@@ -1,12 +1,13 @@
-"""The assumption ladder's flights: one plant per rung, from the paper's design model to the full airframe.
+"""The assumption ladder's flights: one plant per rung, from the paper's design model to the full
+airframe.
 
 Effects (issue 14), in ladder order; each rung adds one to the rung below it:
 
 ======================  ===========================================================================
 ``design_model``        the paper's linear model, no actuator dynamics or limits (the first rung)
-``actuator_dynamics``   + the actuators' lags (surfaces and EPR)
-``actuator_limits``     + rate and position limits: the linear model as the ``linear_cl`` twin flies it
-``rigid_body``          the JSBSim airframe with density, thrust lapse and aerodynamics held about trim
+``actuator_dynamics``   + the actuators' lags (surfaces and EPR) ``actuator_limits``     + rate and
+position limits: the linear model as the ``linear_cl`` twin flies it ``rigid_body``          the
+JSBSim airframe with density, thrust lapse and aerodynamics held about trim
                         and the paper's fault model
 ``atmosphere``          + density, speed of sound and thrust varying with altitude
 ``aero_nonlinearity``   + the aerodynamic tables away from trim
@@ -17,7 +18,8 @@ Two views. *Closed loop*: every rung flown by the run's controller with its refe
 noise seed. *Lock-step*: every rung driven open loop by the run's controller commands through the
 same faults and actuators, so its surface positions and EPR are the airframe's (checked: the
 ``drive_error`` of a rung); the actuator rungs do not apply, and the first rung is the run's own
-``linear.*`` prediction. Besides the ladder, *one at a time*: the full airframe with one effect removed.
+``linear.*`` prediction. Besides the ladder, *one at a time*: the full airframe with one effect
+removed.
 
 A :class:`RungTask` holds everything its flight needs (picklable: it crosses to worker processes or
 Dask workers); :func:`fly_rung` flies it and returns the rung's signals.
@@ -30,13 +32,21 @@ from dataclasses import dataclass
 import numpy as np
 
 #: Issue 14's effects in ladder order (design model -> full airframe).
-EFFECTS = ("actuator_dynamics", "actuator_limits", "rigid_body", "atmosphere", "aero_nonlinearity", "fault_model")
+EFFECTS = (
+    "actuator_dynamics",
+    "actuator_limits",
+    "rigid_body",
+    "atmosphere",
+    "aero_nonlinearity",
+    "fault_model",
+)
 #: The effects that live in the actuators: they do not apply to the lock-step view, which is driven
 #: by the airframe's own surface positions.
 ACTUATOR_EFFECTS = ("actuator_dynamics", "actuator_limits")
 #: The first rung: the paper's design model.
 DESIGN_MODEL = "design_model"
-#: Rungs on the linear plant (below ``rigid_body``) and the linear switches that remove what they lack.
+#: Rungs on the linear plant (below ``rigid_body``) and the linear switches that remove what they
+# lack.
 _LINEAR_RUNGS = {
     DESIGN_MODEL: {"no_actuator_lag": True, "no_actuator_limits": True},
     "actuator_dynamics": {"no_actuator_limits": True},
@@ -48,7 +58,7 @@ SIGNALS = ("fpa_rad", "alpha_rad", "vtas_mps", "elevator_rad", "stabilizer_rad")
 
 def removed_above(rung):
     """The airframe effects a JSBSim rung lacks: every effect above it on the ladder."""
-    return EFFECTS[EFFECTS.index(rung) + 1:]
+    return EFFECTS[EFFECTS.index(rung) + 1 :]
 
 
 @dataclass(frozen=True)
@@ -103,21 +113,53 @@ class RungResult:
 def closed_loop_tasks(scenario, design, trim):
     """The closed-loop ladder's flights (every rung but the last, which is the run's own flight) and
     the one-at-a-time flights (the full airframe without each removable effect)."""
-    tasks = [RungTask(f"closed_loop.{rung}", "linear", tuple(sorted(sw.items())), scenario, design, trim)
-             for rung, sw in _LINEAR_RUNGS.items()]
-    tasks += [RungTask(f"closed_loop.{rung}", "jsbsim", _switches(removed_above(rung)), scenario, design, trim)
-              for rung in ("rigid_body", "atmosphere", "aero_nonlinearity")]
-    tasks += [RungTask(f"closed_loop_without.{effect}", "jsbsim", _switches((effect,)), scenario, design, trim)
-              for effect in EFFECTS if effect != "rigid_body"]
+    tasks = [
+        RungTask(f"closed_loop.{rung}", "linear", tuple(sorted(sw.items())), scenario, design, trim)
+        for rung, sw in _LINEAR_RUNGS.items()
+    ]
+    tasks += [
+        RungTask(
+            f"closed_loop.{rung}", "jsbsim", _switches(removed_above(rung)), scenario, design, trim
+        )
+        for rung in ("rigid_body", "atmosphere", "aero_nonlinearity")
+    ]
+    tasks += [
+        RungTask(
+            f"closed_loop_without.{effect}", "jsbsim", _switches((effect,)), scenario, design, trim
+        )
+        for effect in EFFECTS
+        if effect != "rigid_body"
+    ]
     return tasks
 
 
 def lock_step_tasks(scenario, design, trim, commands):
-    """The lock-step ladder's JSBSim flights and its one-at-a-time flights, driven by ``commands``."""
-    tasks = [RungTask(f"lock_step.{rung}", "jsbsim", _switches(removed_above(rung)), scenario, design, trim,
-                      commands) for rung in ("rigid_body", "atmosphere", "aero_nonlinearity")]
-    tasks += [RungTask(f"lock_step_without.{effect}", "jsbsim", _switches((effect,)), scenario, design, trim,
-                       commands) for effect in EFFECTS[3:]]
+    """The lock-step ladder's JSBSim flights and its one-at-a-time flights, driven by
+    ``commands``."""
+    tasks = [
+        RungTask(
+            f"lock_step.{rung}",
+            "jsbsim",
+            _switches(removed_above(rung)),
+            scenario,
+            design,
+            trim,
+            commands,
+        )
+        for rung in ("rigid_body", "atmosphere", "aero_nonlinearity")
+    ]
+    tasks += [
+        RungTask(
+            f"lock_step_without.{effect}",
+            "jsbsim",
+            _switches((effect,)),
+            scenario,
+            design,
+            trim,
+            commands,
+        )
+        for effect in EFFECTS[3:]
+    ]
     return tasks
 
 
@@ -130,7 +172,8 @@ def _switches(removed):
 class ReplayController:
     """Plays back recorded commands, one row per tick: the lock-step rungs' "controller".
 
-    Reads no signal, so no sensor noise is drawn; absolute commands (elevator rad, stabilizer rad, EPR).
+    Reads no signal, so no sensor noise is drawn; absolute commands (elevator rad, stabilizer rad,
+    EPR).
     """
 
     input_names = ()
@@ -162,45 +205,60 @@ def fly_rung(task):
     """Fly one :class:`RungTask`; returns its :class:`RungResult`. Runs in a worker process.
 
     Raises what the run's own flight would raise (a trim failure, a fault the plant refuses): the
-    run flew, so these mean the rung's plant differs from the run's, which is the caller's to report.
+    run flew, so these mean the rung's plant differs from the run's, which is the caller's to
+    report.
     """
     import time
 
     from cosim.plants.actuators import TrimPoint
-    from cosim.runs.runner import FlightInputs, jsbsim_plant, linear_plant, make_controller, trim_airframe
-    from cosim.sim.faults import FaultHooks
-    from cosim.sim.loop import Monitor, fly
+    from cosim.runs.assemble import Design, assemble
 
     start = time.perf_counter()
     scenario = task.scenario
-    inputs = FlightInputs.of(scenario, task.design)
+    plan = assemble(scenario, Design(task.design, {}, "the run's design.json"))
     n_ticks = scenario.n_control_steps + 1
     run_trim = TrimPoint(**task.trim)
     switches = dict(task.switches)
     trim_error = None
-    plant = (linear_plant(scenario, task.design, run_trim, ladder=switches) if task.plant == "linear"
-             else jsbsim_plant(scenario, ladder=switches))
+    plant = (
+        plan.linear(run_trim, ladder=switches)
+        if task.plant == "linear"
+        else plan.airframe(ladder=switches)
+    )
     with plant:
-        trim = run_trim if task.plant == "linear" else trim_airframe(plant, scenario)
+        trim = run_trim if task.plant == "linear" else plan.trim(plant)
         if task.plant != "linear":
-            trim_error = max(abs(getattr(trim, k) - getattr(run_trim, k)) for k in
-                             ("vtas_mps", "alpha_rad", "theta_rad", "elevator_rad", "stabilizer_rad", "epr"))
-        faults = FaultHooks(scenario.faults)
-        faults.validate(plant)
-        if task.commands is None:    # the run's controller, seeing what it saw: its noise, its input filter
-            controller, noise, sensing = (make_controller(task.design, trim, scenario), inputs.noise,
-                                          inputs.filter_args())
+            trim_error = max(
+                abs(getattr(trim, k) - getattr(run_trim, k))
+                for k in (
+                    "vtas_mps",
+                    "alpha_rad",
+                    "theta_rad",
+                    "elevator_rad",
+                    "stabilizer_rad",
+                    "epr",
+                )
+            )
+        faults = plan.faults(plant)
+        if task.commands is None:
+            # the run's controller, seeing what it saw: its noise, its input filter
+            controller, sensors = plan.build_controller(trim), True
         else:
-            controller, noise, sensing = ReplayController(task.commands, inputs.ctrl_rate), None, {}
-        flight = fly(plant, controller, inputs.reference, trim, controller_rate_hz=inputs.ctrl_rate, faults=faults,
-                     noise=noise, monitor=Monitor(), **sensing)
+            controller, sensors = ReplayController(task.commands, plan.ctrl_rate_hz), False
+        flight = plan.fly(plant, controller, trim, faults=faults, sensors=sensors)
     table = flight.table
     signals = {}
     for name in SIGNALS:
         values = np.full(n_ticks, np.nan)
         column = table[f"plant.{name}"].to_numpy()
-        values[:len(column)] = column
+        values[: len(column)] = column
         signals[name] = values
-    return RungResult(label=task.label, status=str(flight.status), reason=flight.reason,
-                      stop_time_s=flight.stop_time_s, signals=signals, trim_error=trim_error,
-                      wall_s=time.perf_counter() - start)
+    return RungResult(
+        label=task.label,
+        status=str(flight.status),
+        reason=flight.reason,
+        stop_time_s=flight.stop_time_s,
+        signals=signals,
+        trim_error=trim_error,
+        wall_s=time.perf_counter() - start,
+    )

@@ -1,14 +1,16 @@
-"""The re-initialized linear prediction: the paper's model restarted from the airframe's state every H s.
+"""The re-initialized linear prediction: the paper's model restarted from the airframe's state every
+H s.
 
-The lock-step prediction (``linear.*``) runs open loop from t = 0, so its error grows through the lightly
-damped phugoid whatever its cause. Restarted from the airframe's recorded state at t = 0, H, 2H, ...
-and driven in between by the airframe's surface positions and EPR (and the paper's fault model, as
-the lock-step one), its gap is the model's local error over H seconds, told apart from drift.
+The lock-step prediction (``linear.*``) runs open loop from t = 0, so its error grows through the
+lightly damped phugoid whatever its cause. Restarted from the airframe's recorded state at t = 0, H,
+2H, ... and driven in between by the airframe's surface positions and EPR (and the paper's fault
+model, as the lock-step one), its gap is the model's local error over H seconds, told apart from
+drift.
 
-Sampling: the model steps at the plant rate; the positions are the recorded ones per controller tick,
-held over the tick's frames (exactly the frames' when the rates are equal, as in every shipped
-scenario). The prediction is recorded per tick; the value at a restart tick is the end of the segment
-before it (at the restart itself the gap is zero by construction).
+Sampling: the model steps at the plant rate; the positions are the recorded ones per controller
+tick, held over the tick's frames (exactly the frames' when the rates are equal, as in every shipped
+scenario). The prediction is recorded per tick; the value at a restart tick is the end of the
+segment before it (at the restart itself the gap is zero by construction).
 """
 
 import numpy as np
@@ -20,7 +22,8 @@ REINIT_SIGNALS = ("fpa_rad", "alpha_rad", "vtas_mps")
 
 
 class _ChangeLog:
-    """The fault block's view of a plant that only notes the aerodynamic changes (frame, hook, args)."""
+    """The fault block's view of a plant that only notes the aerodynamic changes (frame, hook,
+    args)."""
 
     def __init__(self, plant):
         self._plant = plant
@@ -31,7 +34,7 @@ class _ChangeLog:
         return self._plant.surface_limits(surface)
 
     def set_stuck(self, surface, stuck):
-        pass                                   # the recorded positions carry a stuck surface
+        pass  # the recorded positions carry a stuck surface
 
     def set_effectiveness(self, surface, k):
         self.changes.append((self.frame, "set_effectiveness", (surface, k)))
@@ -77,15 +80,15 @@ def reinitialized_prediction(scenario, table, design, trim, horizon_s):
     Returns
     -------
     (signals, segments) : dict, int
-        :data:`REINIT_SIGNALS` -> ndarray per tick (NaN past the airframe's last row), and the number
-        of segments flown.
+        :data:`REINIT_SIGNALS` -> ndarray per tick (NaN past the airframe's last row), and the
+        number of segments flown.
     """
-    from cosim.runs.runner import linear_plant
+    from cosim.runs.assemble import Design, assemble
 
     ctrl_rate = scenario.timing.controller_rate_hz
     ratio = scenario.timing.plant_rate_hz // ctrl_rate
     horizon_ticks = max(1, round(horizon_s * ctrl_rate))
-    plant = linear_plant(scenario, design, trim)
+    plant = assemble(scenario, Design(design, {}, "the run's design.json")).linear(trim)
     airframe = table[[f"plant.{name}" for name in OUTPUT_NAMES]].to_numpy()
     n = len(table)
     frame_pos = np.repeat(airframe[:-1, 6:9], ratio, axis=0)
@@ -98,7 +101,7 @@ def reinitialized_prediction(scenario, table, design, trim, horizon_s):
     for start in range(0, n - 1, horizon_ticks):
         end = min(start + horizon_ticks, n - 1)
         a, b = start * ratio, end * ratio
-        while pending and pending[0][0] < a:            # changes before this segment: its fault state
+        while pending and pending[0][0] < a:  # changes before this segment: its fault state
             _, hook, args = pending.pop(0)
             getattr(plant, hook)(*args)
         inside = []
@@ -107,6 +110,6 @@ def reinitialized_prediction(scenario, table, design, trim, horizon_s):
             inside.append((frame - a, hook, args))
         plant.restart(airframe[start])
         out = plant.replay(frame_pos[a:b], inside)
-        predicted[start + 1:end + 1] = out[ratio::ratio][:, index]
+        predicted[start + 1 : end + 1] = out[ratio::ratio][:, index]
         segments += 1
     return {name: predicted[:, i] for i, name in enumerate(REINIT_SIGNALS)}, segments

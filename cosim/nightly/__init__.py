@@ -2,6 +2,6 @@
 keep a SQLite history of every night, and write a self-contained index page.
 
 Modules: ``history`` (the SQLite store), ``baseline`` (accepted results and golden series),
-``judge`` (pure verdicts), ``run`` (one night, in parallel); the fault coverage it reports is
-cosim/analysis/coverage.py.
+``judge`` (pure verdicts), ``night`` (one night, on the local pool or a Dask cluster); the fault
+coverage it reports is cosim/analysis/coverage.py.
 """

@@ -1,1 +1,2 @@
-"""Reports: the run report (run_report.py, figures.py) and the nightly/campaign pages. The only package that imports matplotlib (Agg backend)."""
+"""Reports: the run report (run_report.py, figures.py) and the nightly/campaign pages. The only
+package that imports matplotlib (Agg backend)."""

@@ -1,13 +1,14 @@
 """The "Explaining the gap" section of a run's report: which effect carries the gap between the
-linear prediction and the nonlinear flight (``cosim explain``'s ``explain.json`` and ``explain.parquet``).
+linear prediction and the nonlinear flight (``cosim explain``'s ``explain.json`` and
+``explain.parquet``).
 
-The section reads, top to bottom: one paragraph naming the dominant effect and its share in each view
-(closed loop, lock-step) and the re-initialized prediction's gap beside the open-loop one; per view,
-the ladder table (one row per effect, in ladder order, every gap and the share), the one-at-a-time
-table and the rungs that did not finish; the figures (FPA of every rung, per view; the airframe
-against the open-loop and the re-initialized linear predictions). Figures are matplotlib PNGs
-embedded as base64 like the rest of the report. A value that is null or NaN is shown as "n/a"; a rung
-that diverged is data, shown with its reason.
+The section reads, top to bottom: one paragraph naming the dominant effect and its share in each
+view (closed loop, lock-step) and the re-initialized prediction's gap beside the open-loop one; per
+view, the ladder table (one row per effect, in ladder order, every gap and the share), the
+one-at-a-time table and the rungs that did not finish; the figures (FPA of every rung, per view; the
+airframe against the open-loop and the re-initialized linear predictions). Figures are matplotlib
+PNGs embedded as base64 like the rest of the report. A value that is null or NaN is shown as "n/a";
+a rung that diverged is data, shown with its reason.
 """
 
 from __future__ import annotations
@@ -29,25 +30,44 @@ __all__ = ["explain_section", "rungs_figure", "reinitialized_figure", "LADDER", 
 
 #: The rungs in ladder order, design model to full airframe; each rung after the first is named by
 #: the effect it adds (issue 14's ladder).
-LADDER = ("design_model", "actuator_dynamics", "actuator_limits", "rigid_body", "atmosphere",
-          "aero_nonlinearity", "fault_model")
+LADDER = (
+    "design_model",
+    "actuator_dynamics",
+    "actuator_limits",
+    "rigid_body",
+    "atmosphere",
+    "aero_nonlinearity",
+    "fault_model",
+)
 
 #: The gap columns of an effect, its total and its one-at-a-time row: key -> column heading.
-GAP_COLUMNS = {"fpa_max_gap_deg": "FPA max (deg)", "fpa_rms_gap_deg": "FPA RMS (deg)",
-               "alpha_max_gap_deg": "α max (deg)", "alpha_rms_gap_deg": "α RMS (deg)",
-               "vtas_max_gap_mps": "V_tas max (m/s)", "vtas_rms_gap_mps": "V_tas RMS (m/s)",
-               "elevator_max_gap_deg": "elevator max (deg)", "elevator_rms_gap_deg": "elevator RMS (deg)",
-               "stabilizer_max_gap_deg": "stabilizer max (deg)",
-               "stabilizer_rms_gap_deg": "stabilizer RMS (deg)"}
+GAP_COLUMNS = {
+    "fpa_max_gap_deg": "FPA max (deg)",
+    "fpa_rms_gap_deg": "FPA RMS (deg)",
+    "alpha_max_gap_deg": "α max (deg)",
+    "alpha_rms_gap_deg": "α RMS (deg)",
+    "vtas_max_gap_mps": "V_tas max (m/s)",
+    "vtas_rms_gap_mps": "V_tas RMS (m/s)",
+    "elevator_max_gap_deg": "elevator max (deg)",
+    "elevator_rms_gap_deg": "elevator RMS (deg)",
+    "stabilizer_max_gap_deg": "stabilizer max (deg)",
+    "stabilizer_rms_gap_deg": "stabilizer RMS (deg)",
+}
 
 #: Words for a share basis in the reading paragraph.
 _BASIS_WORDS = {"fpa_rms_gap_deg": "the FPA RMS gap", "fpa_max_gap_deg": "the FPA max gap"}
 
 _VIEWS = {
-    "closed_loop": ("Closed loop", "each rung flown by the run's controller with the same reference, faults "
-                    "and noise seeds (the gap the closed-loop linear twin shows)"),
-    "lock_step": ("Lock-step", "each rung driven open loop by the airframe's recorded surface positions and "
-                  "EPR (the gap the lock-step linear prediction shows); the actuator effects do not apply"),
+    "closed_loop": (
+        "Closed loop",
+        "each rung flown by the run's controller with the same reference, faults "
+        "and noise seeds (the gap the closed-loop linear twin shows)",
+    ),
+    "lock_step": (
+        "Lock-step",
+        "each rung driven open loop by the airframe's recorded surface positions and "
+        "EPR (the gap the lock-step linear prediction shows); the actuator effects do not apply",
+    ),
 }
 
 _DOMINANT_STYLE = "background:#fff3c4;font-weight:bold"
@@ -63,11 +83,12 @@ def explain_section(explain, series=None):
     explain : dict
         ``explain.json`` as read (schema 1): ``closed_loop``, ``lock_step`` (``rungs``, ``effects``,
         ``dominant``, ``total``, ``one_at_a_time``, ``one_at_a_time_dominant``, lock-step also
-        ``not_applicable``), ``reinitialized``, ``share_basis``, ``timing``. Any value may be null or NaN.
+        ``not_applicable``), ``reinitialized``, ``share_basis``, ``timing``. Any value may be null
+        or NaN.
     series : pandas.DataFrame, optional
         ``explain.parquet``: one row per controller tick, ``time_s`` (s) and
-        ``<view>.<rung>.<signal>`` columns (rad, m/s, absolute), ``reinitialized.<signal>``. Without it
-        (or without a figure's columns) the figures are left out with a note saying so.
+        ``<view>.<rung>.<signal>`` columns (rad, m/s, absolute), ``reinitialized.<signal>``. Without
+        it (or without a figure's columns) the figures are left out with a note saying so.
 
     Returns
     -------
@@ -76,12 +97,18 @@ def explain_section(explain, series=None):
     """
     explain = explain or {}
     basis = explain.get("share_basis") or "fpa_rms_gap_deg"
-    parts = ['<section id="explain"><h2>Explaining the gap</h2>',
-             f"<p>{_reading(explain, basis)}</p>",
-             "<p class='muted'>The ladder steps from the design model (the paper's linear model, no actuator "
-             "dynamics or limits) to the full airframe (the run's own flight), each rung adding one effect; an "
-             "effect's gap is its rung against the rung before, over the span both flights cover, and its share "
-             f"is its part of {_e(_BASIS_WORDS.get(basis, basis))}. Gaps are max and RMS of |a − b|.</p>"]
+    parts = [
+        '<section id="explain"><h2>Explaining the gap</h2>',
+        f"<p>{_reading(explain, basis)}</p>",
+        "<p class='muted'>The ladder steps from the design model (the paper's linear model, no "
+        "actuator "
+        "dynamics or limits) to the full airframe (the run's own flight), each rung adding one "
+        "effect; an "
+        "effect's gap is its rung against the rung before, over the span both flights cover, and "
+        "its share "
+        f"is its part of {_e(_BASIS_WORDS.get(basis, basis))}. Gaps are max and RMS of |a − "
+        "b|.</p>",
+    ]
     for view, (title, caption) in _VIEWS.items():
         data = explain.get(view)
         parts.append(f"<h3>{_e(title)}</h3><p class='muted'>{_e(caption)}.</p>")
@@ -90,17 +117,29 @@ def explain_section(explain, series=None):
             continue
         parts.append(_rungs_html(data.get("rungs") or []))
         parts.append(_effects_table(data, view))
-        parts.append("<p class='muted'>One at a time: the full airframe against the full airframe without "
-                     "that effect, a view that does not depend on the ladder's order.</p>")
+        parts.append(
+            "<p class='muted'>One at a time: the full airframe against the full airframe without "
+            "that effect, a view that does not depend on the ladder's order.</p>"
+        )
         parts.append(_one_at_a_time_table(data))
-        parts.append(_figure_html(lambda view=view, data=data: rungs_figure(series, view, data.get("rungs")),
-                                  f"FPA of every {title.lower()} rung", series))
+        parts.append(
+            _figure_html(
+                lambda view=view, data=data: rungs_figure(series, view, data.get("rungs")),
+                f"FPA of every {title.lower()} rung",
+                series,
+            )
+        )
     parts.append("<h3>Open-loop and re-initialized linear predictions</h3>")
     parts.append(_reinitialized_table(explain.get("reinitialized")))
     reinit = explain.get("reinitialized") or {}
     airframe = _last_rung((explain.get("lock_step") or {}).get("rungs"))
-    parts.append(_figure_html(lambda: reinitialized_figure(series, reinit.get("horizon_s"), airframe),
-                              "airframe against the open-loop and re-initialized linear predictions", series))
+    parts.append(
+        _figure_html(
+            lambda: reinitialized_figure(series, reinit.get("horizon_s"), airframe),
+            "airframe against the open-loop and re-initialized linear predictions",
+            series,
+        )
+    )
     parts.append(_timing_html(explain.get("timing")))
     parts.append("</section>")
     return "\n".join(parts)
@@ -136,23 +175,32 @@ def rungs_figure(series, view, rungs=None):
         fpa = _finite_column(series, f"{view}.{name}.fpa_rad") * DEG_PER_RAD
         airframe = name == names[-1]
         label = name + ("" if status.get(name, "ok") == "ok" else f" ({status[name]})")
-        line, = ax.plot(t, fpa, lw=1.6 if airframe else 1.0, label=label, color="k" if airframe else _colour(name))
+        (line,) = ax.plot(
+            t,
+            fpa,
+            lw=1.6 if airframe else 1.0,
+            label=label,
+            color="k" if airframe else _colour(name),
+        )
         ok = np.isfinite(fpa)
-        if status.get(name, "ok") != "ok" and ok.any():     # where a rung that did not finish stopped
+        if status.get(name, "ok") != "ok" and ok.any():  # where a rung that did not finish stopped
             last = np.nonzero(ok)[0][-1]
             ax.plot(t[last], fpa[last], "x", color=line.get_color(), ms=8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("FPA (deg)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="best", ncol=2)
-    ax.set_title(f"{_VIEWS.get(view, (view,))[0]}: FPA of every rung (black: full airframe; x: a rung stopped)",
-                 fontsize=9)
+    ax.set_title(
+        f"{_VIEWS.get(view, (view,))[0]}: FPA of every rung (black: full airframe; x: a rung "
+        "stopped)",
+        fontsize=9,
+    )
     return fig
 
 
 def reinitialized_figure(series, horizon_s, airframe_rung="fault_model"):
-    """The airframe's FPA, the open-loop lock-step linear prediction and the re-initialized one (deg),
-    against time, or None when the series lacks any of them.
+    """The airframe's FPA, the open-loop lock-step linear prediction and the re-initialized one
+    (deg), against time, or None when the series lacks any of them.
 
     Parameters
     ----------
@@ -170,9 +218,11 @@ def reinitialized_figure(series, horizon_s, airframe_rung="fault_model"):
     """
     if series is None or "time_s" not in series.columns:
         return None
-    curves = ((f"lock_step.{airframe_rung}.fpa_rad", "airframe (JSBSim)", "k", 1.4),
-              ("lock_step.design_model.fpa_rad", "linear, open loop (lock-step)", "C1", 1.1),
-              ("reinitialized.fpa_rad", "linear, re-initialized every H", "C2", 1.1))
+    curves = (
+        (f"lock_step.{airframe_rung}.fpa_rad", "airframe (JSBSim)", "k", 1.4),
+        ("lock_step.design_model.fpa_rad", "linear, open loop (lock-step)", "C1", 1.1),
+        ("reinitialized.fpa_rad", "linear, re-initialized every H", "C2", 1.1),
+    )
     columns = [(_finite_column(series, c), label, colour, lw) for c, label, colour, lw in curves]
     if any(c is None for c, *_ in columns):
         return None
@@ -188,13 +238,17 @@ def reinitialized_figure(series, horizon_s, airframe_rung="fault_model"):
     ax.set_ylabel("FPA (deg)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="best")
-    ax.set_title(f"Airframe vs linear predictions: open loop and re-initialized every H = {_fmt(h)} s "
-                 "(dotted: restarts)", fontsize=9)
+    ax.set_title(
+        f"Airframe vs linear predictions: open loop and re-initialized every H = {_fmt(h)} s "
+        "(dotted: restarts)",
+        fontsize=9,
+    )
     return fig
 
 
 def _reading(explain, basis):
-    """The one-paragraph reading: dominant effect and share per view, re-initialized vs open loop."""
+    """The one-paragraph reading: dominant effect and share per view, re-initialized vs open
+    loop."""
     words = _BASIS_WORDS.get(basis, basis)
     sentences = []
     for view, (title, _) in _VIEWS.items():
@@ -204,11 +258,17 @@ def _reading(explain, basis):
             continue
         dominant = data.get("dominant")
         total = data.get("total") or {}
-        gap = (f"design model against full airframe: FPA {_fmt(total.get('fpa_rms_gap_deg'))} deg RMS, "
-               f"{_fmt(total.get('fpa_max_gap_deg'))} deg max")
+        gap = (
+            f"design model against full airframe: FPA {_fmt(total.get('fpa_rms_gap_deg'))} deg "
+            "RMS, "
+            f"{_fmt(total.get('fpa_max_gap_deg'))} deg max"
+        )
         if dominant:
             share = _effect(data.get("effects"), dominant).get("share")
-            text = f"{title}: the dominant effect is <b>{_e(dominant)}</b>, {_pct(share)} of {_e(words)} ({gap})."
+            text = (
+                f"{title}: the dominant effect is <b>{_e(dominant)}</b>, {_pct(share)} of "
+                f"{_e(words)} ({gap})."
+            )
         else:
             text = f"{title}: no dominant effect (the shares are not defined; {gap})."
         alone = data.get("one_at_a_time_dominant")
@@ -217,22 +277,35 @@ def _reading(explain, basis):
             text += f" Removed one at a time, <b>{_e(alone)}</b> changes it most ({_pct(share)})."
         bad = [r for r in data.get("rungs") or [] if r.get("status", "ok") != "ok"]
         if bad:
-            text += (f" <span style='{_FAIL_STYLE}'>{len(bad)} rung(s) did not finish:</span> "
-                     + "; ".join(f"{_e(r.get('name'))} ({_e(r.get('status'))})" for r in bad) + ".")
+            text += (
+                f" <span style='{_FAIL_STYLE}'>{len(bad)} rung(s) did not finish:</span> "
+                + "; ".join(f"{_e(r.get('name'))} ({_e(r.get('status'))})" for r in bad)
+                + "."
+            )
         sentences.append(text)
     reinit = explain.get("reinitialized")
     if isinstance(reinit, dict):
         open_loop = reinit.get("open_loop") or {}
-        re_rms, ol_rms = _number(reinit.get("fpa_rms_gap_deg")), _number(open_loop.get("fpa_rms_gap_deg"))
-        ratio = (f"; the re-initialized RMS is {_pct(re_rms / ol_rms)} of the open loop's"
-                 if re_rms is not None and ol_rms is not None and ol_rms > 0 else "")
+        re_rms, ol_rms = (
+            _number(reinit.get("fpa_rms_gap_deg")),
+            _number(open_loop.get("fpa_rms_gap_deg")),
+        )
+        ratio = (
+            f"; the re-initialized RMS is {_pct(re_rms / ol_rms)} of the open loop's"
+            if re_rms is not None and ol_rms is not None and ol_rms > 0
+            else ""
+        )
         sentences.append(
             f"Restarted from the airframe's state every H = {_fmt(reinit.get('horizon_s'))} s "
-            f"({_fmt(reinit.get('segments'))} segments), the linear prediction's FPA gap is {_fmt(re_rms)} deg RMS "
+            f"({_fmt(reinit.get('segments'))} segments), the linear prediction's FPA gap is "
+            f"{_fmt(re_rms)} deg RMS "
             f"({_fmt(reinit.get('fpa_max_gap_deg'))} deg max), against {_fmt(ol_rms)} deg RMS "
-            f"({_fmt(open_loop.get('fpa_max_gap_deg'))} deg max) for the open-loop lock-step prediction{ratio}. "
-            "The re-initialized gap is the model's local error over H; what the open-loop gap has beyond it is "
-            "drift accumulated since the start.")
+            f"({_fmt(open_loop.get('fpa_max_gap_deg'))} deg max) for the open-loop lock-step "
+            f"prediction{ratio}. "
+            "The re-initialized gap is the model's local error over H; what the open-loop gap has "
+            "beyond it is "
+            "drift accumulated since the start."
+        )
     else:
         sentences.append("No re-initialized prediction in explain.json.")
     return " ".join(sentences)
@@ -241,11 +314,21 @@ def _reading(explain, basis):
 def _effects_table(data, view):
     """The ladder table of one view: effects in ladder order, every gap, the share, the total."""
     rows = [_head("effect")]
-    rows += _effect_rows(data.get("effects") or [], data.get("dominant"), data.get("not_applicable"),
-                         "not applicable: the lock-step rungs are driven by the airframe's recorded surface "
-                         "positions, so they hold no actuator")
-    rows.append(_gap_row(dict(data.get("total") or {}, name="total (design model vs full airframe)"), False,
-                         share=False, bold=True))
+    rows += _effect_rows(
+        data.get("effects") or [],
+        data.get("dominant"),
+        data.get("not_applicable"),
+        "not applicable: the lock-step rungs are driven by the airframe's recorded surface "
+        "positions, so they hold no actuator",
+    )
+    rows.append(
+        _gap_row(
+            dict(data.get("total") or {}, name="total (design model vs full airframe)"),
+            False,
+            share=False,
+            bold=True,
+        )
+    )
     return f"<table class='explain-effects' data-view='{_e(view)}'>" + "".join(rows) + "</table>"
 
 
@@ -254,7 +337,9 @@ def _one_at_a_time_table(data):
     if not rows:
         return "<p class='muted'>No one-at-a-time flights.</p>"
     body = [_head("effect removed")]
-    body += _effect_rows(rows, data.get("one_at_a_time_dominant"), data.get("not_applicable"), "not applicable")
+    body += _effect_rows(
+        rows, data.get("one_at_a_time_dominant"), data.get("not_applicable"), "not applicable"
+    )
     return "<table class='explain-one-at-a-time'>" + "".join(body) + "</table>"
 
 
@@ -266,25 +351,37 @@ def _effect_rows(effects, dominant, not_applicable, why):
     rows = []
     for effect in _ladder_order(missing + list(effects)):
         if effect.get("_na"):
-            rows.append(f"<tr><td>{_e(effect['name'])}</td><td colspan='{len(GAP_COLUMNS) + 1}' class='muted'>"
-                        f"{_e(why)}</td></tr>")
+            rows.append(
+                f"<tr><td>{_e(effect['name'])}</td><td colspan='{len(GAP_COLUMNS) + 1}' "
+                "class='muted'>"
+                f"{_e(why)}</td></tr>"
+            )
         else:
             rows.append(_gap_row(effect, effect.get("name") == dominant))
     return rows
 
 
 def _head(first):
-    return (f"<tr><th>{_e(first)}</th>" + "".join(f"<th>{_e(h)}</th>" for h in GAP_COLUMNS.values())
-            + "<th>share</th></tr>")
+    return (
+        f"<tr><th>{_e(first)}</th>"
+        + "".join(f"<th>{_e(h)}</th>" for h in GAP_COLUMNS.values())
+        + "<th>share</th></tr>"
+    )
 
 
 def _gap_row(row, dominant, share=True, bold=False):
     name = _e(row.get("name"))
     if dominant:
         name += " ◀ dominant"
-    style = f" style='{_DOMINANT_STYLE}'" if dominant else (" style='font-weight:bold'" if bold else "")
+    style = (
+        f" style='{_DOMINANT_STYLE}'" if dominant else (" style='font-weight:bold'" if bold else "")
+    )
     cells = "".join(f"<td class='num'>{_fmt(row.get(k))}</td>" for k in GAP_COLUMNS)
-    tail = f"<td style='white-space:nowrap'>{_share_bar(row.get('share'))}</td>" if share else "<td></td>"
+    tail = (
+        f"<td style='white-space:nowrap'>{_share_bar(row.get('share'))}</td>"
+        if share
+        else "<td></td>"
+    )
     cls = " class='dominant'" if dominant else ""
     return f"<tr{cls}{style}><td>{name}</td>{cells}{tail}</tr>"
 
@@ -295,9 +392,13 @@ def _share_bar(share):
     if value is None:
         return "n/a"
     width = round(60 * min(max(value, 0.0), 1.0))
-    return (f"<span style='display:inline-block;width:60px;height:0.7em;background:#eee;vertical-align:middle'>"
-            f"<span style='display:block;width:{width}px;height:100%;background:#3b73b9'></span></span> "
-            f"{_pct(value)}")
+    return (
+        "<span style='display:inline-block;width:60px;height:0.7em;background:#eee;"
+        "vertical-align:middle'>"
+        f"<span style='display:block;width:{width}px;height:100%;background:#3b73b9'>"
+        "</span></span> "
+        f"{_pct(value)}"
+    )
 
 
 def _rungs_html(rungs):
@@ -307,29 +408,56 @@ def _rungs_html(rungs):
         return "<p class='muted'>No rungs listed.</p>"
     if not bad:
         return f"<p class='muted'>All {len(rungs)} rungs flew to the end.</p>"
-    rows = ["<table class='explain-rungs'><tr><th>rung</th><th>plant</th><th>status</th><th>stopped at (s)</th>"
-            "<th>reason</th></tr>"]
+    rows = [
+        "<table class='explain-rungs'><tr><th>rung</th><th>plant</th><th>status</th><th>stopped "
+        "at (s)</th>"
+        "<th>reason</th></tr>"
+    ]
     for r in bad:
-        rows.append(f"<tr><td>{_e(r.get('name'))}</td><td>{_e(r.get('plant', ''))}</td>"
-                    f"<td style='{_FAIL_STYLE}'>{_e(r.get('status'))}</td>"
-                    f"<td class='num'>{_fmt(r.get('stop_time_s'))}</td><td>{_e(r.get('reason') or '')}</td></tr>")
+        rows.append(
+            f"<tr><td>{_e(r.get('name'))}</td><td>{_e(r.get('plant', ''))}</td>"
+            f"<td style='{_FAIL_STYLE}'>{_e(r.get('status'))}</td>"
+            f"<td class='num'>{_fmt(r.get('stop_time_s'))}</td>"
+            f"<td>{_e(r.get('reason') or '')}</td></tr>"
+        )
     rows.append("</table>")
-    return (f"<p>{len(bad)} of {len(rungs)} rungs did not finish; their gaps cover the span up to where they "
-            "stopped (n/a when that is t = 0):</p>" + "".join(rows))
+    return (
+        f"<p>{len(bad)} of {len(rungs)} rungs did not finish; their gaps cover the span up to "
+        "where they "
+        "stopped (n/a when that is t = 0):</p>" + "".join(rows)
+    )
 
 
 def _reinitialized_table(reinit):
     if not isinstance(reinit, dict):
         return "<p class='muted'>No re-initialized prediction in explain.json.</p>"
-    keys = ("fpa_max_gap_deg", "fpa_rms_gap_deg", "alpha_max_gap_deg", "alpha_rms_gap_deg",
-            "vtas_max_gap_mps", "vtas_rms_gap_mps")
+    keys = (
+        "fpa_max_gap_deg",
+        "fpa_rms_gap_deg",
+        "alpha_max_gap_deg",
+        "alpha_rms_gap_deg",
+        "vtas_max_gap_mps",
+        "vtas_rms_gap_mps",
+    )
     open_loop = reinit.get("open_loop") or {}
-    head = "<tr><th>prediction (against the airframe)</th>" + "".join(f"<th>{_e(GAP_COLUMNS[k])}</th>" for k in keys)
-    rows = [(f"re-initialized every H = {_fmt(reinit.get('horizon_s'))} s ({_fmt(reinit.get('segments'))} "
-             "segments): local model error", reinit),
-            ("open loop (lock-step): local error and accumulated drift", open_loop)]
-    body = "".join(f"<tr><td>{_e(label)}</td>" + "".join(f"<td class='num'>{_fmt(r.get(k))}</td>" for k in keys)
-                   + "</tr>" for label, r in rows)
+    head = "<tr><th>prediction (against the airframe)</th>" + "".join(
+        f"<th>{_e(GAP_COLUMNS[k])}</th>" for k in keys
+    )
+    rows = [
+        (
+            f"re-initialized every H = {_fmt(reinit.get('horizon_s'))} s "
+            f"({_fmt(reinit.get('segments'))} "
+            "segments): local model error",
+            reinit,
+        ),
+        ("open loop (lock-step): local error and accumulated drift", open_loop),
+    ]
+    body = "".join(
+        f"<tr><td>{_e(label)}</td>"
+        + "".join(f"<td class='num'>{_fmt(r.get(k))}</td>" for k in keys)
+        + "</tr>"
+        for label, r in rows
+    )
     return f"<table class='explain-reinitialized'>{head}</tr>{body}</table>"
 
 
@@ -337,9 +465,13 @@ def _timing_html(timing):
     if not isinstance(timing, dict):
         return ""
     executor = timing.get("executor") or {}
-    workers = f", {_fmt(executor.get('workers'))} workers" if executor.get("workers") is not None else ""
-    return (f"<p class='muted'>cosim explain flew {_fmt(timing.get('flights'))} flights in "
-            f"{_fmt(timing.get('wall_s'))} s ({_e(executor.get('kind', '?'))}{workers}).</p>")
+    workers = (
+        f", {_fmt(executor.get('workers'))} workers" if executor.get("workers") is not None else ""
+    )
+    return (
+        f"<p class='muted'>cosim explain flew {_fmt(timing.get('flights'))} flights in "
+        f"{_fmt(timing.get('wall_s'))} s ({_e(executor.get('kind', '?'))}{workers}).</p>"
+    )
 
 
 def _figure_html(make, title, series):
@@ -350,9 +482,12 @@ def _figure_html(make, title, series):
             why = "no explain.parquet" if series is None else "explain.parquet lacks its columns"
             return f"<p class='muted'>Figure '{_e(title)}' not drawn: {why}.</p>"
         return img_tag(png_bytes(fig, dpi=_DPI), title)
-    except Exception as exc:   # a figure must not cost the report its section; say what went wrong
+    except Exception as exc:  # a figure must not cost the report its section; say what went wrong
         plt.close("all")
-        return f"<p class='fail'>figure '{_e(title)}' could not be drawn: {_e(type(exc).__name__)}: {_e(exc)}</p>"
+        return (
+            f"<p class='fail'>figure '{_e(title)}' could not be drawn: {_e(type(exc).__name__)}: "
+            f"{_e(exc)}</p>"
+        )
 
 
 def _ladder_order(rows):

@@ -1,9 +1,10 @@
 """Figures of one run, from its time-series table (matplotlib, Agg backend; PNG bytes out).
 
 Like the seed paper's figures: states and switching function (Figures 2a, 3a), control-surface
-deflections commanded vs actual (2b, 3b), observer error (Figure 1); plus the nonlinear-versus-linear
-overlays, the oscillation evidence and the chatter evidence. Angles are shown in degrees; the table holds radians. A column the
-table does not have is left out of its panel.
+deflections commanded vs actual (2b, 3b), observer error (Figure 1); plus the
+nonlinear-versus-linear overlays, the oscillation evidence and the chatter evidence. Angles are
+shown in degrees; the table holds radians. A column the table does not have is left out of its
+panel.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import textwrap
 
 import matplotlib
 
@@ -18,25 +20,54 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cosim.analysis.metrics import (CHATTER_RATE_THRESHOLD_RAD_S, CHATTER_WINDOW_S, OSC_FLOOR_FRACTION,  # noqa: E402
-                           OSC_SIGNALS, chatter_reversals, oscillation_signal)
+from cosim.analysis.metrics import (
+    CHATTER_RATE_THRESHOLD_RAD_S,
+    CHATTER_WINDOW_S,
+    OSC_FLOOR_FRACTION,  # noqa: E402
+    OSC_SIGNALS,
+    chatter_reversals,
+    oscillation_signal,
+)
 from cosim.analysis.oscillation import sustained_oscillation  # noqa: E402
-from cosim.plants.interface import SURFACES
 from cosim.infra.units import DEG_PER_RAD, RAD_PER_DEG  # noqa: E402
+from cosim.plants.interface import SURFACES
+from cosim.report import decimate
 
 DPI = 90
 # One colour per source, the same in every figure.
-COLOURS = {"ref": "0.35", "plant": "C0", "nominal": "C2", "linear": "C1", "linear_cl": "C3", "cmd": "C1",
-           "ctrl": "C4"}
-LABELS = {"ref": "reference (prefiltered)", "plant": "airframe (JSBSim)", "nominal": "fault-free twin",
-          "linear": "linear, lock-step", "linear_cl": "linear, closed loop", "cmd": "command to actuator",
-          "ctrl": "controller output"}
+COLOURS = {
+    "ref": "0.35",
+    "plant": "C0",
+    "nominal": "C2",
+    "linear": "C1",
+    "linear_cl": "C3",
+    "cmd": "C1",
+    "ctrl": "C4",
+}
+LABELS = {
+    "ref": "reference (prefiltered)",
+    "plant": "airframe (JSBSim)",
+    "nominal": "fault-free twin",
+    "linear": "linear, lock-step",
+    "linear_cl": "linear, closed loop",
+    "cmd": "command to actuator",
+    "ctrl": "controller output",
+}
 
 
-def png_bytes(fig, dpi=DPI):
-    """Render and close a figure; PNG bytes."""
+def png_bytes(fig, dpi=DPI, fixed=False):
+    """Render and close a figure; PNG bytes.
+
+    ``fixed``: the figure was laid out by :func:`fixed_layout` and keeps its size, drawn once and
+    written with light compression (the same pixels; a "tight" bounding box would draw it twice to
+    measure it, and zlib's default level took ~15 % of a run report's drawing). Otherwise (figures
+    laid out by ``tight_layout``, legends outside the axes) the tight bounding box is kept.
+    """
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    if fixed:
+        fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
+    else:
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
 
@@ -76,7 +107,9 @@ def _plot(ax, table, column, source, scale=1.0, **kw):
         return False
     style = {"color": COLOURS.get(source), "label": LABELS.get(source, source), "lw": 1.2}
     style.update(kw)
-    ax.plot(_time(table), np.asarray(table[column], dtype=float) * scale, **style)
+    decimate.plot(
+        ax, _time(table), np.asarray(table[column], dtype=float) * scale, dpi=DPI, **style
+    )
     return True
 
 
@@ -87,17 +120,65 @@ def _finish(ax, ylabel, legend=False):
         ax.legend(fontsize=7, loc="best")
 
 
+#: Fixed margins (inches) of every figure, room for what tight_layout used to measure: tick labels
+#: and an axis label left of and below each axes, the figure's title on top.
+MARGIN_IN = {"left": 0.9, "right": 0.2, "bottom": 0.6, "top": 0.45}
+#: Between columns (the right column's tick labels and axis label); between rows whose x axis is
+#: shared (no tick labels between them) and whose x axis is not.
+GAP_IN = {"columns": 1.0, "rows": 0.25, "rows_labelled": 0.65}
+
+
+def _title_in(axes):
+    """Height (inches) the axes' titles need: their lines at their font size, and a pad."""
+    heights = [
+        (ax.get_title().count("\n") + 1) * ax.title.get_fontsize() * 1.25 / 72.0 + 0.1
+        for ax in axes
+        if ax.get_title()
+    ]
+    return max(heights, default=0.0)
+
+
+def fixed_layout(fig, axes):
+    """Place the axes of ``fig`` (one grid, from ``plt.subplots``) by fixed margins in inches.
+
+    Costs nothing at draw time, unlike ``tight_layout``, which draws every label to measure it
+    (about half of a report's figure time), and keeps the figure's size (a "tight" bounding box
+    would draw it twice). The gaps allow for the labels each axes has: x tick labels and label
+    between rows unless the x axis is shared, the titles above each row when there are any.
+    """
+    axes = np.ravel(axes)
+    rows, cols = axes[0].get_subplotspec().get_gridspec().get_geometry()
+    width, height = fig.get_size_inches()
+    title = _title_in(axes)
+    shared = axes.size > 1 and axes[0].get_shared_x_axes().joined(axes[0], axes[-1])
+    top = MARGIN_IN["top"] + title
+    row_gap = (GAP_IN["rows"] if shared else GAP_IN["rows_labelled"]) + title
+    axes_w = (
+        width - MARGIN_IN["left"] - MARGIN_IN["right"] - (cols - 1) * GAP_IN["columns"]
+    ) / cols
+    axes_h = (height - top - MARGIN_IN["bottom"] - (rows - 1) * row_gap) / rows
+    fig.subplots_adjust(
+        left=MARGIN_IN["left"] / width,
+        right=1.0 - MARGIN_IN["right"] / width,
+        bottom=MARGIN_IN["bottom"] / height,
+        top=1.0 - top / height,
+        wspace=GAP_IN["columns"] / axes_w,
+        hspace=row_gap / axes_h,
+    )
+
+
 def _finish_figure(fig, axes, table, title):
     """Shade the fault-active span on every axis, title the figure, lay it out; return it."""
     for ax in np.ravel(axes):
         _shade_faults(ax, table)
     fig.suptitle(title)
-    fig.tight_layout()
+    fixed_layout(fig, axes)
     return fig
 
 
 def _limits(limits, surface):
-    """A surface's limits as a dict (from a manifest's dicts or from SurfaceLimits objects), or None."""
+    """A surface's limits as a dict (from a manifest's dicts or from SurfaceLimits objects), or
+    None."""
     lim = (limits or {}).get(surface)
     if lim is None:
         return None
@@ -106,11 +187,14 @@ def _limits(limits, surface):
 
 
 def states_figure(table):
-    """FPA, switching function, q, V_tas, alpha, theta, altitude, EPR (like the paper's Figures 2a, 3a)."""
+    """FPA, switching function, q, V_tas, alpha, theta, altitude, EPR (like the paper's Figures 2a,
+    3a)."""
     fig, axes = plt.subplots(4, 2, figsize=(12, 9), sharex=True)
     ax = axes[0, 0]
     for source in ("ref", "nominal", "plant"):
-        _plot(ax, table, f"{source}.fpa_rad", source, DEG_PER_RAD, ls="--" if source == "ref" else "-")
+        _plot(
+            ax, table, f"{source}.fpa_rad", source, DEG_PER_RAD, ls="--" if source == "ref" else "-"
+        )
     _finish(ax, "FPA (deg)", legend=True)
     ax = axes[0, 1]
     sigma_cols = [c for c in table.columns if c.startswith("ctrl.sigma")]
@@ -119,16 +203,27 @@ def states_figure(table):
             _plot(ax, table, c, "plant", label=c)
         _plot(ax, table, "nominal.sigma", "nominal")
         _finish(ax, "switching function σ", legend=True)
-    else:                         # a controller kind without one: the FPA tracking error instead
+    else:  # a controller kind without one: the FPA tracking error instead
         for source in ("nominal", "plant"):
             if _has(table, f"{source}.fpa_rad"):
                 error = _column(table, "ref.fpa_rad") - _column(table, f"{source}.fpa_rad")
-                ax.plot(_time(table), error * DEG_PER_RAD, color=COLOURS.get(source),
-                        label=LABELS.get(source, source), lw=1.2)
+                decimate.plot(
+                    ax,
+                    _time(table),
+                    error * DEG_PER_RAD,
+                    dpi=DPI,
+                    color=COLOURS.get(source),
+                    label=LABELS.get(source, source),
+                    lw=1.2,
+                )
         _finish(ax, "FPA error ref − fpa (deg)", legend=True)
-    panels = (("q_rad_s", "q (deg/s)", DEG_PER_RAD), ("vtas_mps", "V_tas (m/s)", 1.0),
-              ("alpha_rad", "α (deg)", DEG_PER_RAD), ("theta_rad", "θ (deg)", DEG_PER_RAD),
-              ("altitude_m", "altitude (m)", 1.0))
+    panels = (
+        ("q_rad_s", "q (deg/s)", DEG_PER_RAD),
+        ("vtas_mps", "V_tas (m/s)", 1.0),
+        ("alpha_rad", "α (deg)", DEG_PER_RAD),
+        ("theta_rad", "θ (deg)", DEG_PER_RAD),
+        ("altitude_m", "altitude (m)", 1.0),
+    )
     for ax, (name, label, scale) in zip(axes.flat[2:], panels):
         _plot(ax, table, f"nominal.{name}", "nominal", scale)
         _plot(ax, table, f"plant.{name}", "plant", scale)
@@ -145,7 +240,8 @@ def states_figure(table):
 
 def surfaces_figure(table, limits=None):
     """Elevator and stabilizer: commanded vs actual position, and the surface rate against its limit
-    (like the paper's Figures 2b, 3b). ``limits``: surface -> {min_rad, max_rad, rate_limit_rad_s}."""
+    (like the paper's Figures 2b, 3b). ``limits``: surface -> {min_rad, max_rad,
+    rate_limit_rad_s}."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 6.5), sharex=True)
     t = _time(table)
     for col, surface in enumerate(SURFACES):
@@ -163,14 +259,26 @@ def surfaces_figure(table, limits=None):
         ax = axes[1, col]
         if _has(table, f"plant.{surface}_rad") and len(t) > 1:
             pos = np.asarray(table[f"plant.{surface}_rad"], dtype=float)
-            ax.plot(t[1:], np.diff(pos) / np.diff(t) * DEG_PER_RAD, color=COLOURS["plant"], lw=0.8,
-                    label="actual rate")
+            decimate.plot(
+                ax,
+                t[1:],
+                np.diff(pos) / np.diff(t) * DEG_PER_RAD,
+                dpi=DPI,
+                color=COLOURS["plant"],
+                lw=0.8,
+                label="actual rate",
+            )
         if lim:
             for sign in (-1, 1):
                 ax.axhline(sign * lim["rate_limit_rad_s"] * DEG_PER_RAD, color="k", lw=0.8, ls="-.")
         _finish(ax, f"{surface} rate (deg/s)", legend=True)
         ax.set_xlabel("time (s)")
-    return _finish_figure(fig, axes, table, "Control surface deflections: command vs actual (dash-dot: actuator limits)")
+    return _finish_figure(
+        fig,
+        axes,
+        table,
+        "Control surface deflections: command vs actual (dash-dot: actuator limits)",
+    )
 
 
 def observer_figure(table):
@@ -181,7 +289,8 @@ def observer_figure(table):
     ax = axes[0]
     if _has(table, "obs.error_norm"):
         e = np.asarray(table["obs.error_norm"], dtype=float)
-        ax.semilogy(_time(table), np.maximum(e, 1e-12), color=COLOURS["plant"])
+        decimate.plot(ax, _time(table), np.maximum(e, 1e-12), dpi=DPI, color=COLOURS["plant"])
+        ax.set_yscale("log")
     _finish(ax, "‖x − x̂‖ (design coordinates)")
     ax.set_xlabel("time (s)")
     ax = axes[1]
@@ -201,7 +310,9 @@ def linear_figure(table):
     fig, axes = plt.subplots(3, 1, figsize=(12, 9), sharex=True)
     ax = axes[0]
     for source in ("ref", "linear", "linear_cl", "nominal", "plant"):
-        _plot(ax, table, f"{source}.fpa_rad", source, DEG_PER_RAD, ls="--" if source == "ref" else "-")
+        _plot(
+            ax, table, f"{source}.fpa_rad", source, DEG_PER_RAD, ls="--" if source == "ref" else "-"
+        )
     _finish(ax, "FPA (deg)", legend=True)
     ax = axes[1]
     if _has(table, "plant.fpa_rad"):
@@ -209,7 +320,15 @@ def linear_figure(table):
         for source in ("linear", "linear_cl", "nominal", "ref"):
             if _has(table, f"{source}.fpa_rad"):
                 gap = (plant - np.asarray(table[f"{source}.fpa_rad"], dtype=float)) * DEG_PER_RAD
-                ax.plot(_time(table), gap, color=COLOURS[source], lw=1.0, label=f"airframe − {LABELS[source]}")
+                decimate.plot(
+                    ax,
+                    _time(table),
+                    gap,
+                    dpi=DPI,
+                    color=COLOURS[source],
+                    lw=1.0,
+                    label=f"airframe − {LABELS[source]}",
+                )
     ax.axhline(0.0, color="k", lw=0.6)
     _finish(ax, "FPA gap (deg)", legend=True)
     ax = axes[2]
@@ -223,8 +342,8 @@ def linear_figure(table):
 def chatter_figure(table, chatter):
     """Per surface: the rate with the chatter threshold, and a zoom on the densest reversal window.
 
-    ``chatter`` is the metrics' chatter verdict (per surface: detected, peak, threshold; the same for
-    the command).
+    ``chatter`` is the metrics' chatter verdict (per surface: detected, peak, threshold; the same
+    for the command).
     """
     fig, axes = plt.subplots(2, 2, figsize=(12, 5.5))
     t = _time(table)
@@ -240,38 +359,52 @@ def chatter_figure(table, chatter):
             continue
         pos = np.asarray(table[f"plant.{surface}_rad"], dtype=float)
         rate = np.diff(pos) / np.diff(t) * DEG_PER_RAD
-        ax_rate.plot(t[1:], rate, color=colour, lw=0.7)
+        decimate.plot(ax_rate, t[1:], rate, dpi=DPI, color=colour, lw=0.7)
         for sign in (-1, 1):
             ax_rate.axhline(sign * thr, color="k", lw=0.7, ls=":")
         peak = verdict.get("peak_reversals_per_s")
         cmd_peak = verdict.get("command_peak_reversals_per_s")
         shown = "n/a" if peak is None else f"{peak:.1f}/s"
         cmd_shown = "n/a" if cmd_peak is None else f"{cmd_peak:.1f}/s"
-        ax_rate.set_title(f"{surface}: {'CHATTER' if detected else 'no chatter'} (peak {shown}); "
-                          f"command: {'CHATTER' if cmd_detected else 'no chatter'} (peak {cmd_shown})",
-                          color="C3" if (detected or cmd_detected) else "k", fontsize=9)
+        ax_rate.set_title(
+            f"{surface}: {'CHATTER' if detected else 'no chatter'} (peak {shown}); "
+            f"command: {'CHATTER' if cmd_detected else 'no chatter'} (peak {cmd_shown})",
+            color="C3" if (detected or cmd_detected) else "k",
+            fontsize=9,
+        )
         _finish(ax_rate, f"rate (deg/s), threshold ±{thr:.3g}")
         ax_rate.set_xlabel("time (s)")
         events = chatter_reversals(t, pos, thr * RAD_PER_DEG)
         if not events.size and _has(table, f"cmd.{surface}_rad"):
             events = chatter_reversals(t, np.asarray(table[f"cmd.{surface}_rad"], dtype=float))
         if events.size:
-            counts = np.searchsorted(events, events + CHATTER_WINDOW_S, side="left") - np.arange(events.size)
+            counts = np.searchsorted(events, events + CHATTER_WINDOW_S, side="left") - np.arange(
+                events.size
+            )
             t0 = events[int(np.argmax(counts))]
         else:
             t0 = t[0]
         window = (t >= t0 - 0.25 * CHATTER_WINDOW_S) & (t <= t0 + 1.25 * CHATTER_WINDOW_S)
-        ax_zoom.plot(t[window], pos[window] * DEG_PER_RAD, ".-", color=colour, lw=0.8, ms=2.5,
-                     label="actual")
+        ax_zoom.plot(
+            t[window], pos[window] * DEG_PER_RAD, ".-", color=colour, lw=0.8, ms=2.5, label="actual"
+        )
         if _has(table, f"cmd.{surface}_rad"):
             cmd = np.asarray(table[f"cmd.{surface}_rad"], dtype=float)
-            ax_zoom.plot(t[window], cmd[window] * DEG_PER_RAD, color=COLOURS["cmd"], lw=0.8, ls="--",
-                         label="command")
-        ax_zoom.set_title(f"{surface}: densest {CHATTER_WINDOW_S:g} s of reversals, zoomed", fontsize=9)
+            ax_zoom.plot(
+                t[window],
+                cmd[window] * DEG_PER_RAD,
+                color=COLOURS["cmd"],
+                lw=0.8,
+                ls="--",
+                label="command",
+            )
+        ax_zoom.set_title(
+            f"{surface}: densest {CHATTER_WINDOW_S:g} s of reversals, zoomed", fontsize=9
+        )
         _finish(ax_zoom, f"{surface} (deg)", legend=True)
         ax_zoom.set_xlabel("time (s)")
     fig.suptitle("Chatter check: sign reversals of the surface rate beyond the dotted threshold")
-    fig.tight_layout()
+    fixed_layout(fig, axes)
     return fig
 
 
@@ -295,18 +428,29 @@ def oscillation_figure(table, metrics):
         span = OSC_FIGURE_MIN_S
         x = oscillation_signal(table, sig, "")
         if x is not None and len(t) > 2:
-            found = sustained_oscillation(x, 1.0 / float(np.median(np.diff(t))), OSC_FLOOR_FRACTION * limit)
+            found = sustained_oscillation(
+                x, 1.0 / float(np.median(np.diff(t))), OSC_FLOOR_FRACTION * limit
+            )
             span = max(span, found.window_s) if found is not None else span
         shown = t >= (t[-1] - span if len(t) else 0.0)
         for prefix, source in (("", "plant"), ("nominal_", "nominal")):
             x = oscillation_signal(table, sig, prefix)
             if x is not None:
-                ax.plot(t[shown], x[shown], color=COLOURS[source], lw=0.8, label=LABELS[source])
+                decimate.plot(
+                    ax,
+                    t[shown],
+                    x[shown],
+                    dpi=DPI,
+                    color=COLOURS[source],
+                    lw=0.8,
+                    label=LABELS[source],
+                )
         bad = any(not judged[n]["pass"] for n in judged if n.startswith(sig + "_osc_"))
-        ax.set_title(f"{sig}: {text}", fontsize=8, color="C3" if bad else "k")
+        # wrapped to the panel's width (about 80 characters at 8 pt), so no sentence is cut
+        ax.set_title(textwrap.fill(f"{sig}: {text}", 80), fontsize=8, color="C3" if bad else "k")
         _finish(ax, f"{sig} ({'deg/s' if unit == 'deg_s' else 'deg'})", legend=sig == "fpa_error")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle("Oscillation check: the end of the run, where a sustained oscillation is measured")
-    fig.tight_layout()
+    fixed_layout(fig, axes)
     return fig

@@ -1,1 +1,2 @@
-"""Runs: one scenario flown with its twins into a run folder."""
+"""Runs: one scenario assembled once (assemble.py), flown with its twins (runner.py) into a run
+folder (run_folder.py)."""

@@ -2,8 +2,8 @@
 
 Every function returns a dict of figures (and what was measured); none asserts anything about speed
 (the machine is shared, so timings belong here and not in tests). ``quick=True`` shrinks every
-measurement (2 s of bare stepping, 51 s flights, one design, a 4-run campaign of 12 s flights) so the
-functions can be exercised in tests; its figures are rough.
+measurement (2 s of bare stepping, 51 s flights, one design, a 4-run campaign of 12 s flights) so
+the functions can be exercised in tests; its figures are rough.
 
 Figures, all on the project's airframe at 120 Hz:
 
@@ -38,7 +38,6 @@ from pathlib import Path
 import numpy as np
 
 from cosim import PROJECT_ROOT
-from cosim.infra.units import RAD_PER_DEG
 
 SCENARIO = PROJECT_ROOT / "scenarios" / "stab_runaway.toml"
 #: What peak_rss_mb flies for 600 s: a case that flies the whole time (see peak_rss_mb).
@@ -49,7 +48,8 @@ CAMPAIGN = PROJECT_ROOT / "campaigns" / "runaway_envelope.toml"
 #: are in the details, so a figure from a shortened flight is visible as such.
 SCENARIO_OVERRIDES = {}
 RATE_HZ = 120
-#: Shortest stab_runaway the scenario accepts: its last FPA step is at 50 s and must lie inside the run.
+#: Shortest stab_runaway the scenario accepts: its last FPA step is at 50 s and must lie inside the
+# run.
 QUICK_DURATION_S = 51.0
 
 
@@ -88,7 +88,8 @@ def bare_steps_per_s(quick=False, seconds_simulated=60.0):
 
 
 def cosim_steps_per_s(quick=False, controller=None):
-    """The airframe flight of stab_runaway as the runner flies it, timed from the trimmed plant.
+    """The airframe flight of stab_runaway as ``cosim run`` flies it (its
+    :class:`~cosim.runs.assemble.FlightPlan`), timed from the trimmed plant.
 
     ``controller``: a ``[controller]`` table (dict) flown instead of the scenario's own.
 
@@ -99,39 +100,36 @@ def cosim_steps_per_s(quick=False, controller=None):
     """
     import pandas  # noqa: F401 - fly() builds its table with pandas; its import is not loop cost
 
-    from cosim.controllers.kinds import build_controller
-    from cosim.sim.faults import FaultHooks
-    from cosim.sim.loop import fly
-    from cosim.plants.jsbsim_plant import JSBSimPlant
-    from cosim.plants.linear_plant import LinearPlant
-    from cosim.sim.references import reference_series
-    from cosim.runs.runner import load_design
+    from cosim.runs.assemble import assemble
 
-    sc = _scenario(QUICK_DURATION_S if quick else None, None if controller is None else {"controller": controller})
-    design, _, _ = load_design(sc)
-    ctrl_rate = sc.timing.controller_rate_hz
-    reference = reference_series(sc.reference, 1.0 / ctrl_rate, sc.n_control_steps + 1)
-    overrides = sc.actuator_overrides() or None
-    with JSBSimPlant(aircraft=sc.airframe, rate_hz=sc.timing.plant_rate_hz, actuators=overrides) as plant:
-        ini = sc.initial
-        trim = plant.trim(mass_kg=ini.mass_kg, vtas_mps=ini.vtas_mps, altitude_m=ini.altitude_m,
-                          fpa_rad=ini.fpa_deg * RAD_PER_DEG)
-        faults = FaultHooks(sc.faults)
-        faults.validate(plant)
-        lockstep = LinearPlant(design, trim, plant.rate_hz, actuators=overrides)
-        controller = build_controller(sc.controller, design, trim, ctrl_rate)
-        noise = sc.noise if sc.noise.enabled else None
+    sc = _scenario(
+        QUICK_DURATION_S if quick else None,
+        None if controller is None else {"controller": controller},
+    )
+    plan = assemble(sc)
+    # The runner's airframe flight (cosim.runs.runner._fly_airframe): the same plan builds the same
+    # blocks (FlightPlan.airframe_blocks) and flies them.
+    with plan.airframe() as plant:
+        blocks = plan.airframe_blocks(plant)
         t0, c0 = time.perf_counter(), time.thread_time()
-        flight = fly(plant, controller, reference, trim, controller_rate_hz=ctrl_rate, faults=faults,
-                     lockstep=lockstep, noise=noise)
+        flight = plan.fly(
+            plant, blocks.controller, blocks.trim, faults=blocks.faults, lockstep=blocks.lockstep
+        )
         wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
         steps = plant.step_count
-    return {"cosim_steps_per_s": steps / wall, "steps": steps, "wall_s": wall, "cpu_s": cpu,
-            "status": flight.status.value, "stop_time_s": flight.stop_time_s}
+    return {
+        "cosim_steps_per_s": steps / wall,
+        "steps": steps,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "status": flight.status.value,
+        "stop_time_s": flight.stop_time_s,
+    }
 
 
 def run_wall_s(quick=False):
-    """``run_scenario`` of stab_runaway end to end, without the HTML report (output to a temp folder)."""
+    """``run_scenario`` of stab_runaway end to end, without the HTML report (output to a temp
+    folder)."""
     from cosim.runs.runner import run_scenario
 
     sc = _scenario(QUICK_DURATION_S if quick else None)
@@ -139,13 +137,67 @@ def run_wall_s(quick=False):
         t0 = time.perf_counter()
         result = run_scenario(sc, os.path.join(tmp, "run"), progress=False, write_report=False)
         wall = time.perf_counter() - t0
-    return {"run_wall_s": wall, "duration_s": sc.duration_s, "status": result.status.value, "reason": result.reason}
+    return {
+        "run_wall_s": wall,
+        "duration_s": sc.duration_s,
+        "status": result.status.value,
+        "reason": result.reason,
+    }
+
+
+def _timed_process(command, env):
+    """Wall seconds of one whole process, from its start to its exit (output thrown away)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run(command, env=env, cwd=PROJECT_ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode not in (0, 1):  # 1: the run flew and did not pass, still a measurement
+        raise RuntimeError(f"{' '.join(command)} exited {proc.returncode}: {proc.stderr[-300:]}")
+    return wall
+
+
+def run_process(quick=False, repeats=5):
+    """``python -m cosim run stab_runaway.toml`` as a user starts it, whole process (interpreter
+    start, imports, design, trim, the three flights, metrics, run folder), without and with its
+    HTML report, alternated ``repeats`` times after one warm-up of each (which also leaves the
+    design in the design cache, as any earlier run would).
+
+    Returns
+    -------
+    dict
+        ``run_process_s`` (median without the report), ``report_over_run`` (median of each pair's
+        with / without), every repeat's walls and the load average before.
+    """
+    repeats = 1 if quick else int(repeats)
+    env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT))
+    load_before = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory(prefix="cosim_bench_process_") as tmp:
+        base = [sys.executable, "-m", "cosim", "run", str(SCENARIO)]
+        if quick:
+            base += ["--set", f"scenario.duration_s={QUICK_DURATION_S}"]
+        without = base + ["--no-report", "--out", os.path.join(tmp, "plain")]
+        with_report = base + ["--out", os.path.join(tmp, "report")]
+        _timed_process(without, env)
+        _timed_process(with_report, env)
+        plain, report = [], []
+        for _ in range(repeats):
+            plain.append(_timed_process(without, env))
+            report.append(_timed_process(with_report, env))
+    return {
+        "run_process_s": statistics.median(plain),
+        "report_over_run": statistics.median(r / p for r, p in zip(report, plain)),
+        "run_process_walls_s": plain,
+        "with_report_walls_s": report,
+        "with_report_s": statistics.median(report),
+        "repeats": repeats,
+        "loadavg_before": load_before,
+    }
 
 
 def explain_over_run(quick=False):
-    """``explain_run`` of a stab_runaway run folder (no HTML) over ``run_scenario`` itself (no HTML), in
+    """``explain_run`` of a stab_runaway run folder (no HTML) over ``run_scenario`` itself (no
+    HTML), in
     this process and on 2 local workers (worker start-up included): what explaining a run costs."""
-    from cosim.explain.run import explain_run
+    from cosim.explain.explanation import explain_run
     from cosim.runs.runner import run_scenario
 
     sc = _scenario(QUICK_DURATION_S if quick else None)
@@ -159,13 +211,19 @@ def explain_over_run(quick=False):
             t0 = time.perf_counter()
             explain = explain_run(run_dir, workers=workers, write_report=False)
             walls[workers] = time.perf_counter() - t0
-    return {"explain_over_run": {"in_process": walls[1] / run_s, "workers_2": walls[2] / run_s},
-            "run_s": run_s, "explain_s": walls[1], "explain_2w_s": walls[2], "flights": explain["timing"]["flights"],
-            "duration_s": sc.duration_s}
+    return {
+        "explain_over_run": {"in_process": walls[1] / run_s, "workers_2": walls[2] / run_s},
+        "run_s": run_s,
+        "explain_s": walls[1],
+        "explain_2w_s": walls[2],
+        "flights": explain["timing"]["flights"],
+        "duration_s": sc.duration_s,
+    }
 
 
 def design_s(quick=False, repeats=5):
-    """Median wall time of ``build_design("synthesized")`` bypassing the cache (one warm-up first)."""
+    """Median wall time of ``build_design("synthesized")`` bypassing the cache (one warm-up
+    first)."""
     import warnings
 
     from cosim.design import build_design
@@ -173,14 +231,18 @@ def design_s(quick=False, repeats=5):
     repeats = 1 if quick else int(repeats)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        build_design("synthesized", use_cache=False)         # imports and solver set-up, once
+        build_design("synthesized", use_cache=False)  # imports and solver set-up, once
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
             build_design("synthesized", use_cache=False)
             times.append(time.perf_counter() - t0)
-    return {"design_s": statistics.median(times), "design_min_s": min(times), "design_max_s": max(times),
-            "repeats": repeats}
+    return {
+        "design_s": statistics.median(times),
+        "design_min_s": min(times),
+        "design_max_s": max(times),
+        "repeats": repeats,
+    }
 
 
 def _campaign_pass(campaign, workers):
@@ -190,30 +252,43 @@ def _campaign_pass(campaign, workers):
     the runs after the first ``workers`` results over the time after them, when every worker has
     started and flown once: the pool's throughput without its start-up.
     """
-    from cosim.campaign.run import run_campaign
+    from cosim.campaign.flights import run_campaign
 
     arrivals = []
     with tempfile.TemporaryDirectory(prefix="cosim_bench_campaign_") as out:
         t0 = time.perf_counter()
-        result = run_campaign(campaign, out, workers=workers, progress=False, write_report=False,
-                              on_outcome=lambda _: arrivals.append(time.perf_counter()))
+        result = run_campaign(
+            campaign,
+            out,
+            workers=workers,
+            progress=False,
+            write_report=False,
+            on_outcome=lambda _: arrivals.append(time.perf_counter()),
+        )
         wall = time.perf_counter() - t0
     run_s, run_cpu_s = result.table["wall_s"].astype(float), result.table["cpu_s"].astype(float)
     first = arrivals[workers - 1] - t0
-    return {"workers": workers, "runs": result.executed, "failed": result.failed, "wall_s": wall,
-            "runs_per_s": result.executed / wall, "mean_run_wall_s": float(run_s.mean()),
-            "mean_run_cpu_s": float(run_cpu_s.mean()),
-            "first_results_s": first, "steady_runs": result.executed - workers,
-            "steady_wall_s": arrivals[-1] - arrivals[workers - 1]}
+    return {
+        "workers": workers,
+        "runs": result.executed,
+        "failed": result.failed,
+        "wall_s": wall,
+        "runs_per_s": result.executed / wall,
+        "mean_run_wall_s": float(run_s.mean()),
+        "mean_run_cpu_s": float(run_cpu_s.mean()),
+        "first_results_s": first,
+        "steady_runs": result.executed - workers,
+        "steady_wall_s": arrivals[-1] - arrivals[workers - 1],
+    }
 
 
 def campaign_efficiency_2w(quick=False, duration_s=None):
     """Throughput of the runaway-envelope campaign on 2 workers over twice that on 1 worker.
 
     The campaign flies as shipped (16 runs of 20 s) unless ``duration_s`` sets every flight's
-    duration; ``quick`` flies its first 4 runs for 12 s (the grid's latest fault onset is at 11 s). The passes run in the order 1, 2, 2, 1 workers
-    (``quick``: 1, 2) and are pooled per worker count, so a load that drifts linearly over the
-    measurement weighs on both alike.
+    duration; ``quick`` flies its first 4 runs for 12 s (the grid's latest fault onset is at 11 s).
+    The passes run in the order 1, 2, 2, 1 workers (``quick``: 1, 2) and are pooled per worker
+    count, so a load that drifts linearly over the measurement weighs on both alike.
 
     Two efficiencies, both returned:
 
@@ -231,7 +306,9 @@ def campaign_efficiency_2w(quick=False, duration_s=None):
         overrides["scenario.duration_s"] = float(duration_s)
     campaign = load_campaign(CAMPAIGN, overrides=overrides or None)
     if quick:
-        campaign = load_campaign(CAMPAIGN, overrides={**SCENARIO_OVERRIDES, "scenario.duration_s": 12.0})
+        campaign = load_campaign(
+            CAMPAIGN, overrides={**SCENARIO_OVERRIDES, "scenario.duration_s": 12.0}
+        )
         campaign = dataclasses.replace(campaign, runs=campaign.runs[:4])
     load_before = os.getloadavg()[0]
     order = (1, 2) if quick else (1, 2, 2, 1)
@@ -242,24 +319,39 @@ def campaign_efficiency_2w(quick=False, duration_s=None):
     def pooled(workers):
         mine = [p for p in passes if p["workers"] == workers]
         runs, wall = sum(p["runs"] for p in mine), sum(p["wall_s"] for p in mine)
-        steady_runs, steady_wall = sum(p["steady_runs"] for p in mine), sum(p["steady_wall_s"] for p in mine)
-        return {"workers": workers, "runs": runs, "failed": sum(p["failed"] for p in mine), "wall_s": wall,
-                "runs_per_s": runs / wall, "steady_runs_per_s": steady_runs / steady_wall,
-                "first_results_s": statistics.fmean(p["first_results_s"] for p in mine),
-                "mean_run_wall_s": statistics.fmean(p["mean_run_wall_s"] for p in mine),
-                "mean_run_cpu_s": statistics.fmean(p["mean_run_cpu_s"] for p in mine)}
+        steady_runs, steady_wall = (
+            sum(p["steady_runs"] for p in mine),
+            sum(p["steady_wall_s"] for p in mine),
+        )
+        return {
+            "workers": workers,
+            "runs": runs,
+            "failed": sum(p["failed"] for p in mine),
+            "wall_s": wall,
+            "runs_per_s": runs / wall,
+            "steady_runs_per_s": steady_runs / steady_wall,
+            "first_results_s": statistics.fmean(p["first_results_s"] for p in mine),
+            "mean_run_wall_s": statistics.fmean(p["mean_run_wall_s"] for p in mine),
+            "mean_run_cpu_s": statistics.fmean(p["mean_run_cpu_s"] for p in mine),
+        }
 
     one, two = pooled(1), pooled(2)
-    return {"campaign_efficiency_2w": two["steady_runs_per_s"] / (2.0 * one["steady_runs_per_s"]),
-            "end_to_end_efficiency": two["runs_per_s"] / (2.0 * one["runs_per_s"]),
-            "one_worker": one, "two_workers": two, "passes": passes,
-            "campaign": str(CAMPAIGN.relative_to(PROJECT_ROOT)), "runs_per_pass": len(campaign.runs),
-            "run_duration_s": _flight_duration_s(campaign),
-            "loadavg_before": load_before,
-            "machine_2_process_efficiency": 0.5 * (machine_before + machine_after),
-            "machine_2_process_efficiency_before_after": [machine_before, machine_after],
-            # Per-run wall time inside the workers, 1 vs 2 at once.
-            "in_worker_efficiency": one["mean_run_wall_s"] / two["mean_run_wall_s"]}
+    return {
+        "campaign_efficiency_2w": two["steady_runs_per_s"] / (2.0 * one["steady_runs_per_s"]),
+        "campaign_efficiency_2w_end_to_end": two["runs_per_s"] / (2.0 * one["runs_per_s"]),
+        "end_to_end_efficiency": two["runs_per_s"] / (2.0 * one["runs_per_s"]),
+        "one_worker": one,
+        "two_workers": two,
+        "passes": passes,
+        "campaign": str(CAMPAIGN.relative_to(PROJECT_ROOT)),
+        "runs_per_pass": len(campaign.runs),
+        "run_duration_s": _flight_duration_s(campaign),
+        "loadavg_before": load_before,
+        "machine_2_process_efficiency": 0.5 * (machine_before + machine_after),
+        "machine_2_process_efficiency_before_after": [machine_before, machine_after],
+        # Per-run wall time inside the workers, 1 vs 2 at once.
+        "in_worker_efficiency": one["mean_run_wall_s"] / two["mean_run_wall_s"],
+    }
 
 
 def _flight_duration_s(campaign):
@@ -303,7 +395,8 @@ print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_max
 
 
 def peak_rss_mb(quick=False, duration_s=600.0, scenario=RSS_SCENARIO):
-    """Peak resident memory (MiB) of a fresh process flying ``scenario`` for ``duration_s``, no report.
+    """Peak resident memory (MiB) of a fresh process flying ``scenario`` for ``duration_s``, no
+    report.
 
     The default is the fault-free ``nominal`` case: stab_runaway held for 600 s is lost at 151 s
     (``scenarios/stab_runaway_long.toml``), and a run the monitor stops early builds its tables for
@@ -311,13 +404,27 @@ def peak_rss_mb(quick=False, duration_s=600.0, scenario=RSS_SCENARIO):
     """
     duration = QUICK_DURATION_S if quick else float(duration_s)
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(PROJECT_ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
-    proc = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(duration), str(scenario)], cwd=PROJECT_ROOT, env=env,
-                          capture_output=True, text=True, check=False)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(PROJECT_ROOT)] + [p for p in [env.get("PYTHONPATH")] if p]
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", _RSS_CHILD, str(duration), str(scenario)],
+        cwd=PROJECT_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if proc.returncode != 0:
-        raise RuntimeError(f"peak_rss child failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
+        raise RuntimeError(
+            f"peak_rss child failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}"
+        )
     figures = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {**figures, "duration_s": duration, "scenario": str(Path(scenario).relative_to(PROJECT_ROOT))}
+    return {
+        **figures,
+        "duration_s": duration,
+        "scenario": str(Path(scenario).relative_to(PROJECT_ROOT)),
+    }
 
 
 #: The state-space kind's benchmark controller: the shipped LQR baseline (issue 13).
@@ -325,8 +432,9 @@ LQR_SYSTEM = PROJECT_ROOT / "controllers" / "lqr_servo.toml"
 
 
 def _kind_tables(folder):
-    """``[controller]`` tables of stab_runaway per kind: the paper's law as shipped, the LQR baseline
-    as a state-space system, and the paper's law exported as an FMU (into ``folder``, trimmed and
+    """``[controller]`` tables of stab_runaway per kind: the paper's law as shipped, the LQR
+    baseline as a state-space system, and the paper's law exported as an FMU (into ``folder``,
+    trimmed and
     designed as stab_runaway flies it) flown through FMPy with its name = name mapping."""
     from cosim.runs.fmu_export import export_fmu
 
@@ -334,30 +442,41 @@ def _kind_tables(folder):
     export_fmu(fmu, scenario_path=SCENARIO)
     signals = ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")
     commands = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
-    return {"ism_uio": None,
-            "statespace": {"kind": "statespace", "system": str(LQR_SYSTEM)},
-            "fmu": {"kind": "fmu", "signals": "absolute", "fmu": str(fmu), "inputs": {n: n for n in signals},
-                    "outputs": {c: c for c in commands}}}
+    return {
+        "ism_uio": None,
+        "statespace": {"kind": "statespace", "system": str(LQR_SYSTEM)},
+        "fmu": {
+            "kind": "fmu",
+            "signals": "absolute",
+            "fmu": str(fmu),
+            "inputs": {n: n for n in signals},
+            "outputs": {c: c for c in commands},
+        },
+    }
 
 
 def controller_step_us(controller_table, repeats=2000):
     """Wall time (µs) of one ``context.step`` of a kind on trim-like inputs, alone (no plant): what
     a kind adds per controller tick besides JSBSim."""
-    from cosim.controllers.kinds import build_controller
-    from cosim.plants.jsbsim_plant import JSBSimPlant
-    from cosim.runs.runner import load_design
+    from cosim.runs.assemble import assemble
 
     sc = _scenario(None, None if controller_table is None else {"controller": controller_table})
-    design, _, _ = load_design(sc)
-    with JSBSimPlant(aircraft=sc.airframe, rate_hz=sc.timing.plant_rate_hz) as plant:
-        ini = sc.initial
-        trim = plant.trim(mass_kg=ini.mass_kg, vtas_mps=ini.vtas_mps, altitude_m=ini.altitude_m,
-                          fpa_rad=ini.fpa_deg * RAD_PER_DEG)
-    ctrl = build_controller(sc.controller, design, trim, sc.timing.controller_rate_hz)
-    values = {"q_rad_s": 0.001, "vtas_mps": trim.vtas_mps + 0.1, "alpha_rad": trim.alpha_rad,
-              "theta_rad": trim.theta_rad, "fpa_rad": trim.fpa_rad, "altitude_m": trim.altitude_m,
-              "fpa_ref_rad": trim.fpa_rad + 0.01, "vtas_ref_mps": trim.vtas_mps,
-              "fpa_error_rad": 0.01, "vtas_error_mps": -0.1}
+    plan = assemble(sc)
+    with plan.airframe() as plant:
+        trim = plan.trim(plant)
+    ctrl = plan.build_controller(trim)
+    values = {
+        "q_rad_s": 0.001,
+        "vtas_mps": trim.vtas_mps + 0.1,
+        "alpha_rad": trim.alpha_rad,
+        "theta_rad": trim.theta_rad,
+        "fpa_rad": trim.fpa_rad,
+        "altitude_m": trim.altitude_m,
+        "fpa_ref_rad": trim.fpa_rad + 0.01,
+        "vtas_ref_mps": trim.vtas_mps,
+        "fpa_error_rad": 0.01,
+        "vtas_error_mps": -0.1,
+    }
     inputs = [values[name] for name in ctrl.input_names]
     context = ctrl.new_context(inputs)
     try:
@@ -390,19 +509,51 @@ def ratio_by_controller(quick=False, repeats=3):
             best = max(loop, key=lambda r: r["cosim_steps_per_s"])
             out["ratio_by_controller"][kind] = best["cosim_steps_per_s"] / best_bare
             out["step_us"][kind] = controller_step_us(table, repeats=200 if quick else 2000)
-            out["flights"][kind] = {"status": best["status"], "stop_time_s": best["stop_time_s"],
-                                    "cosim_steps_per_s": best["cosim_steps_per_s"], "bare_steps_per_s": best_bare}
+            out["flights"][kind] = {
+                "status": best["status"],
+                "stop_time_s": best["stop_time_s"],
+                "cosim_steps_per_s": best["cosim_steps_per_s"],
+                "bare_steps_per_s": best_bare,
+            }
     return out
 
 
 #: The rest of :func:`run_all` after the stepping pair: figure name -> function.
-MEASUREMENTS = (("run_wall_s", run_wall_s), ("explain_over_run", explain_over_run), ("design_s", design_s), ("ratio_by_controller", ratio_by_controller),
-                ("campaign_efficiency_2w", campaign_efficiency_2w), ("peak_rss_mb", peak_rss_mb))
-GOALS = {"ratio": (">=", 0.5), "design_s": ("<", 0.5), "campaign_efficiency_2w": (">=", 0.85),
-         "ratio_by_controller.ism_uio": (">=", 0.5), "ratio_by_controller.statespace": (">=", 0.5)}
-FIGURES = ("bare_steps_per_s", "cosim_steps_per_s", "ratio", "ratio_by_controller", "run_wall_s", "explain_over_run",
-           "design_s",
-           "campaign_efficiency_2w", "peak_rss_mb")
+#: (figures each returns, function), in the order they run.
+MEASUREMENTS = (
+    (("run_wall_s",), run_wall_s),
+    (("run_process_s", "report_over_run"), run_process),
+    (("explain_over_run",), explain_over_run),
+    (("design_s",), design_s),
+    (("ratio_by_controller",), ratio_by_controller),
+    (("campaign_efficiency_2w", "campaign_efficiency_2w_end_to_end"), campaign_efficiency_2w),
+    (("peak_rss_mb",), peak_rss_mb),
+)
+GOALS = {
+    "ratio": (">=", 0.75),
+    "run_process_s": ("<", 1.5),
+    "report_over_run": ("<", 1.5),
+    "explain_over_run.in_process": ("<", 3.0),
+    "design_s": ("<", 0.5),
+    "campaign_efficiency_2w": (">=", 0.85),
+    "campaign_efficiency_2w_end_to_end": (">=", 0.85),
+    "ratio_by_controller.ism_uio": (">=", 0.75),
+    "ratio_by_controller.statespace": (">=", 0.5),
+}
+FIGURES = (
+    "bare_steps_per_s",
+    "cosim_steps_per_s",
+    "ratio",
+    "ratio_by_controller",
+    "run_wall_s",
+    "run_process_s",
+    "report_over_run",
+    "explain_over_run",
+    "design_s",
+    "campaign_efficiency_2w",
+    "campaign_efficiency_2w_end_to_end",
+    "peak_rss_mb",
+)
 
 
 def stepping_pair(quick=False, repeats=3):
@@ -422,23 +573,30 @@ def stepping_pair(quick=False, repeats=3):
     def cpu_us(r):
         return 1e6 * r["cpu_s"] / r["steps"]
 
-    return {"bare_steps_per_s": best_bare["bare_steps_per_s"], "cosim_steps_per_s": best_loop["cosim_steps_per_s"],
-            "ratio": best_loop["cosim_steps_per_s"] / best_bare["bare_steps_per_s"],
-            "bare": bare, "cosim": loop,
-            # CPU time of the stepping thread: leaves out waiting for a core (a loaded machine) and the
-            # CPU of BLAS helper threads spinning beside it; not the issue's figure, a cross-check.
-            "cpu_us_per_step": {"bare": min(map(cpu_us, bare)), "cosim": min(map(cpu_us, loop))}}
+    return {
+        "bare_steps_per_s": best_bare["bare_steps_per_s"],
+        "cosim_steps_per_s": best_loop["cosim_steps_per_s"],
+        "ratio": best_loop["cosim_steps_per_s"] / best_bare["bare_steps_per_s"],
+        "bare": bare,
+        "cosim": loop,
+        # CPU time of the stepping thread: leaves out waiting for a core (a loaded machine) and the
+        # CPU of BLAS helper threads spinning beside it; not the issue's figure, a cross-check.
+        "cpu_us_per_step": {"bare": min(map(cpu_us, bare)), "cosim": min(map(cpu_us, loop))},
+    }
 
 
 def run_all(quick=False, report=None):
-    """Every measurement in one process; returns {"figures": {...}, "details": {...}, "goals": {...}}.
+    """Every measurement in one process; returns {"figures": {...}, "details": {...}, "goals":
+    {...}}.
 
     ``report`` (callable) is given each figure name and value as soon as it is measured.
     """
     figures, details = {}, {}
 
     def put(name, value):
-        figures[name] = {k: float(v) for k, v in value.items()} if isinstance(value, dict) else float(value)
+        figures[name] = (
+            {k: float(v) for k, v in value.items()} if isinstance(value, dict) else float(value)
+        )
         if report is not None:
             report(name, figures[name])
 
@@ -446,16 +604,26 @@ def run_all(quick=False, report=None):
     for name in ("bare_steps_per_s", "cosim_steps_per_s", "ratio"):
         put(name, pair.pop(name))
     details["stepping"] = pair
-    for name, fn in MEASUREMENTS:
+    for names, fn in MEASUREMENTS:
         result = fn(quick=quick)
-        put(name, result.pop(name))
-        details[name] = result
+        for name in names:
+            put(name, result.pop(name))
+        details[names[0]] = result
     figures = {name: figures[name] for name in FIGURES}
     goals = {}
     for name, (op, limit) in GOALS.items():
         head, _, kind = name.partition(".")
         value = figures[head][kind] if kind else figures[name]
-        goals[name] = {"goal": f"{op} {limit}", "met": value >= limit if op == ">=" else value < limit}
-    return {"figures": figures, "details": details, "goals": goals, "quick": bool(quick),
-            "scenario": str(SCENARIO.relative_to(PROJECT_ROOT)), "scenario_overrides": SCENARIO_OVERRIDES,
-            "loadavg_after": os.getloadavg()}
+        goals[name] = {
+            "goal": f"{op} {limit}",
+            "met": value >= limit if op == ">=" else value < limit,
+        }
+    return {
+        "figures": figures,
+        "details": details,
+        "goals": goals,
+        "quick": bool(quick),
+        "scenario": str(SCENARIO.relative_to(PROJECT_ROOT)),
+        "scenario_overrides": SCENARIO_OVERRIDES,
+        "loadavg_after": os.getloadavg(),
+    }
