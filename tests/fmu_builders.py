@@ -215,7 +215,7 @@ class {cls}(Fmi3SlaveBase, ModelExchange):
         return [self.derx]
 '''
 
-_FMI1_DESCRIPTION = '''<?xml version="1.0" encoding="UTF-8"?>
+_FMI1_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="1.0" modelName="{name}" modelIdentifier="{name}"
   guid="{{8c4e810f-3df3-4a00-8276-176fa3c9f000}}" numberOfContinuousStates="0" numberOfEventIndicators="0">
   <ModelVariables>
@@ -224,7 +224,7 @@ _FMI1_DESCRIPTION = '''<?xml version="1.0" encoding="UTF-8"?>
   </ModelVariables>
   <Implementation><CoSimulation_StandAlone><Capabilities/></CoSimulation_StandAlone></Implementation>
 </fmiModelDescription>
-'''
+"""
 
 
 def _build(builder, source, folder, module, **options):
@@ -234,7 +234,7 @@ def _build(builder, source, folder, module, **options):
     script = folder / f"{module}.py"
     script.write_text(textwrap.dedent(source), encoding="utf-8")
     saved = list(sys.path)
-    try:   # the builders import the script to read its variables, from its folder on sys.path
+    try:  # the builders import the script to read its variables, from its folder on sys.path
         fmu = builder.build_FMU(script, dest=folder, **options)
     finally:
         sys.path[:] = saved
@@ -251,9 +251,17 @@ def build_gain2(folder, module="cosim_gain2", *, fixed_step_s=None):
     (canHandleVariableCommunicationStepSize = false, DefaultExperiment stepSize)."""
     from pythonfmu import FmuBuilder
 
-    experiment = "" if fixed_step_s is None else (
-        f"        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size={fixed_step_s!r})")
-    source = _GAIN2.format(cls=module.title().replace("_", ""), k=GAIN_K, default_experiment=experiment)
+    experiment = (
+        ""
+        if fixed_step_s is None
+        else (
+            "        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, "
+            f"step_size={fixed_step_s!r})"
+        )
+    )
+    source = _GAIN2.format(
+        cls=module.title().replace("_", ""), k=GAIN_K, default_experiment=experiment
+    )
     options = {} if fixed_step_s is None else {"canHandleVariableCommunicationStepSize": False}
     return _build(FmuBuilder, source, folder, module, **options)
 
@@ -264,8 +272,13 @@ def build_space3(folder, module="cosim_space3"):
 
     # pythonfmu3 0.3.4 writes canHandleVariableCommunicationStepSize from an unrelated option's
     # value (false) unless it is given: say what the slave does, which is any step.
-    return _build(FmuBuilder, _SPACE3.format(cls=module.title().replace("_", "")), folder, module,
-                  canHandleVariableCommunicationStepSize=True)
+    return _build(
+        FmuBuilder,
+        _SPACE3.format(cls=module.title().replace("_", "")),
+        folder,
+        module,
+        canHandleVariableCommunicationStepSize=True,
+    )
 
 
 def build_me3(folder, module="cosim_me3"):
@@ -276,7 +289,8 @@ def build_me3(folder, module="cosim_me3"):
 
 
 def without_platform(fmu, dest, platform):
-    """A copy of ``fmu`` without ``binaries/<platform>/``: an FMU built for the other platforms only."""
+    """A copy of ``fmu`` without ``binaries/<platform>/``: an FMU built for the other platforms
+    only."""
     dest = Path(dest)
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
         for item in src.infolist():
@@ -440,13 +454,32 @@ def build_c_lag32(folder):
     folder.mkdir(parents=True, exist_ok=True)
     headers = Path(fmpy.__file__).parent / "c-code"
     (folder / "lag32.c").write_text(_C_LAG32, encoding="utf-8")
-    declared = re.findall(r"FMI3_Export\s+\w+TYPE\s+(fmi3\w+)\s*;", (headers / "fmi3Functions.h").read_text())
+    declared = re.findall(
+        r"FMI3_Export\s+\w+TYPE\s+(fmi3\w+)\s*;", (headers / "fmi3Functions.h").read_text()
+    )
     implemented = set(re.findall(r"^\S.*?\b(fmi3\w+)\(", _C_LAG32, re.MULTILINE))
-    stubs = "".join(f"int {name}(void) {{ return 3; }}\n" for name in declared if name not in implemented)
+    stubs = "".join(
+        f"int {name}(void) {{ return 3; }}\n" for name in declared if name not in implemented
+    )
     (folder / "stubs.c").write_text(stubs, encoding="utf-8")
     binary = folder / "CLag32.so"
-    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", "-o", str(binary),
-                    str(folder / "lag32.c"), str(folder / "stubs.c")], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            "gcc",
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-Wall",
+            f"-I{headers}",
+            "-o",
+            str(binary),
+            str(folder / "lag32.c"),
+            str(folder / "stubs.c"),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     fmu = folder / "CLag32.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as out:
         out.writestr("modelDescription.xml", _C_LAG32_DESCRIPTION)

@@ -18,13 +18,21 @@ CRASH_AT = {"faults[0].rate_deg_s": 0.5, "faults[0].start_s": 5.0}
 
 
 def light_run(task):
-    """A deterministic row from the varied values (a stand-in for the flight, for these tests only)."""
+    """A deterministic row from the varied values (a stand-in for the flight, for these tests
+    only)."""
     v = task["values"]
     dev = v["faults[0].rate_deg_s"] * v["faults[0].start_s"] / 10.0
     scenario = load_scenario(task["scenario"], {**task["overrides"], **v})
-    return {**base_row(task), "status": "ok", "scenario_hash": scenario.hash, "fpa_max_dev_from_nominal_deg": dev,
-            "threshold.fpa_max_dev_from_nominal_deg.pass": dev <= 1.0, "wall_s": 0.0, "cpu_s": 0.0,
-            "worker": worker_id()}
+    return {
+        **base_row(task),
+        "status": "ok",
+        "scenario_hash": scenario.hash,
+        "fpa_max_dev_from_nominal_deg": dev,
+        "threshold.fpa_max_dev_from_nominal_deg.pass": dev <= 1.0,
+        "wall_s": 0.0,
+        "cpu_s": 0.0,
+        "worker": worker_id(),
+    }
 
 
 def light_run_crashing(task):

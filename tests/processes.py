@@ -13,29 +13,44 @@ import time
 from cosim import PROJECT_ROOT
 
 
-def signal_when(cmd, ready, *, within_s, what, sig=signal.SIGKILL, exit_within_s=10.0, poll_s=0.1,
-                cwd=PROJECT_ROOT, env=None, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE):
-    """Start ``cmd``; poll ``ready(proc)`` every ``poll_s`` seconds until it returns a truthy value, then
-    send ``sig`` at once and wait up to ``exit_within_s`` seconds for the process to end.
+def signal_when(
+    cmd,
+    ready,
+    *,
+    within_s,
+    what,
+    sig=signal.SIGKILL,
+    exit_within_s=10.0,
+    poll_s=0.1,
+    cwd=PROJECT_ROOT,
+    env=None,
+    stdout=subprocess.DEVNULL,
+    stderr=subprocess.PIPE,
+):
+    """Start ``cmd``; poll ``ready(proc)`` every ``poll_s`` seconds until it returns a truthy value,
+    then send ``sig`` at once and wait up to ``exit_within_s`` seconds for the process to end.
 
     Fails (AssertionError naming ``what``) when the process ends before it is ready, or is not ready
     within ``within_s`` seconds: both bound a hang or a run that went past the point, neither is a
     timing assertion. Returns ``(ready's value at the signal, the exit status)``. The pipes are not
-    read after the signal: the workers of a killed parent inherited them and may still hold them open,
-    and waiting for those would hide how long they outlive it.
+    read after the signal: the workers of a killed parent inherited them and may still hold them
+    open, and waiting for those would hide how long they outlive it.
 
     The command starts with SIGINT at its default action: a shell without job control starts its
     background jobs with SIGINT ignored, Python then installs no KeyboardInterrupt handler, and a
     Ctrl-C test run from such a job would see its night fly on to the end.
     """
-    proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdout=stdout, stderr=stderr, text=True,
-                            preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        cmd, cwd=cwd, env=env, stdout=stdout, stderr=stderr, text=True, preexec_fn=_default_sigint
+    )
     try:
         deadline = time.monotonic() + within_s
         while not (value := ready(proc)):
             if proc.poll() is not None:
                 err = proc.stderr.read() if proc.stderr is not None else ""
-                raise AssertionError(f"{what}: the command ended first (exit {proc.returncode}): {err}")
+                raise AssertionError(
+                    f"{what}: the command ended first (exit {proc.returncode}): {err}"
+                )
             assert time.monotonic() < deadline, f"{what}: not reached within {within_s} s"
             time.sleep(poll_s)
         proc.send_signal(sig)

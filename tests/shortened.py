@@ -1,4 +1,5 @@
-"""Shipped scenarios copied with a shorter flight, for tests that need real nights quickly (no tests)."""
+"""Shipped scenarios copied with a shorter flight, for tests that need real nights quickly (no
+tests)."""
 
 import re
 import tomllib
@@ -20,7 +21,9 @@ def copy_shortened(names, folder, duration_s):
         text = (PROJECT_ROOT / "scenarios" / f"{name}.toml").read_text(encoding="utf-8")
         text, count = re.subn(r"(?m)^duration_s = .*$", f"duration_s = {duration_s}", text)
         assert count == 1, f"{name}.toml: expected one duration_s line"
-        text = re.sub(r"\[\[reference\.fpa\]\]\ntime_s = ([0-9.]+)\nfpa_deg = [-0-9.]+\n", step_inside, text)
+        text = re.sub(
+            r"\[\[reference\.fpa\]\]\ntime_s = ([0-9.]+)\nfpa_deg = [-0-9.]+\n", step_inside, text
+        )
         assert tomllib.loads(text)["scenario"]["duration_s"] == duration_s
         (folder / f"{name}.toml").write_text(text, encoding="utf-8")
     return folder

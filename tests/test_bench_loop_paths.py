@@ -1,14 +1,14 @@
 """The loop's recorded flight equals a plain recomputation from its own records, on the airframe.
 
-The loop's speed comes from folded matrices, cached nodes and preallocated rows (tests for the folded
-controller against the paper's equations are in test_controller.py, for the linear plant's ZOH step
-in test_linear_plant.py). What those cannot see is the loop's own bookkeeping on a real flight: that
-each recorded command is what the controller returns for the recorded measurement and reference with
-the state carried from the previous tick, and that the lock-step prediction is the paper's model
-driven by the airframe's recorded positions. Both are recomputed here the plain way, one tick at a
-time, from the recorded columns of a stab_runaway flight (51 s, its runaway moved to 2 s so that
-the fault block acts even if the shipped configuration is stopped by the monitor early; the
-recomputation holds over whatever rows were flown).
+The loop's speed comes from folded matrices, cached nodes and preallocated rows (tests for the
+folded controller against the paper's equations are in test_controller.py, for the linear plant's
+ZOH step in test_linear_plant.py). What those cannot see is the loop's own bookkeeping on a real
+flight: that each recorded command is what the controller returns for the recorded measurement and
+reference with the state carried from the previous tick, and that the lock-step prediction is the
+paper's model driven by the airframe's recorded positions. Both are recomputed here the plain way,
+one tick at a time, from the recorded columns of a stab_runaway flight (51 s, its runaway moved to 2
+s so that the fault block acts even if the shipped configuration is stopped by the monitor early;
+the recomputation holds over whatever rows were flown).
 """
 
 import math
@@ -17,18 +17,22 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim.measure import bench
-from cosim.controllers.ism_uio import Controller
-from cosim.runs.runner import controller_mode, fly_scenario, load_design
+from cosim.benchmark import bench
+from cosim.controllers.ism_uio import IsmUioController
+from cosim.runs.assemble import load_design
+from cosim.runs.runner import fly_scenario
+
+# Not in `make test-fast` (issue 22): a 60 s flight.
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
 def flown():
     scenario = bench._scenario(bench.QUICK_DURATION_S, {"faults[0].start_s": 2.0})
-    assert scenario.timing.plant_rate_hz == scenario.timing.controller_rate_hz   # one frame per tick
+    assert scenario.timing.plant_rate_hz == scenario.timing.controller_rate_hz  # one frame per tick
     flight = fly_scenario(scenario, progress=False)
     assert flight.outcome.status in ("ok", "diverged")
-    assert flight.outcome.time_s > 4.0      # 2 s of runaway at least: its effect is checked below
+    assert flight.outcome.time_s > 4.0  # 2 s of runaway at least: its effect is checked below
     design, _, _ = load_design(scenario)
     return scenario, flight, design
 
@@ -36,9 +40,14 @@ def flown():
 def test_recorded_commands_are_the_controller_on_recorded_inputs(flown):
     scenario, flight, design = flown
     table = flight.table
-    ctrl = Controller.from_design(design, flight.trim, scenario.timing.controller_rate_hz,
-                                  rho=scenario.controller.rho, delta=scenario.controller.delta,
-                                  mode=controller_mode(scenario))
+    ctrl = IsmUioController.from_design(
+        design,
+        flight.trim,
+        scenario.timing.controller_rate_hz,
+        rho=scenario.controller.rho,
+        delta=scenario.controller.delta,
+        mode=scenario.controller.mode,
+    )
     meas = table[["meas.q_rad_s", "meas.vtas_mps", "meas.theta_rad"]].to_numpy()
     ref = table["ref.fpa_rad"].to_numpy()
     recorded = table[["ctrl.elevator_rad", "ctrl.stabilizer_rad", "ctrl.epr"]].to_numpy()
@@ -74,9 +83,13 @@ def test_lockstep_prediction_is_the_linear_model_on_recorded_positions(flown):
         x[j + 1] = Phi @ x[j] + Gam @ pos[j]
     x0 = np.array([0.0, trim.vtas_mps, trim.alpha_rad, trim.theta_rad])
     plain = x + x0
-    recorded = table[["linear.q_rad_s", "linear.vtas_mps", "linear.alpha_rad", "linear.theta_rad"]].to_numpy()
+    recorded = table[
+        ["linear.q_rad_s", "linear.vtas_mps", "linear.alpha_rad", "linear.theta_rad"]
+    ].to_numpy()
     # A separately computed expm and a different association of the sums: round-off of O(1e-16)
     # relative per step on values of O(100) m/s over 6120 steps stays far below 1e-9.
     np.testing.assert_allclose(recorded, plain, atol=1e-9, rtol=0)
-    np.testing.assert_allclose(table["linear.fpa_rad"].to_numpy(), plain[:, 3] - plain[:, 2], atol=1e-9, rtol=0)
-    assert np.ptp(recorded[:, 3]) > math.radians(1.0)      # the model really moved (the climbs)
+    np.testing.assert_allclose(
+        table["linear.fpa_rad"].to_numpy(), plain[:, 3] - plain[:, 2], atol=1e-9, rtol=0
+    )
+    assert np.ptp(recorded[:, 3]) > math.radians(1.0)  # the model really moved (the climbs)

@@ -12,16 +12,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from shortened import copy_shortened
 
 from cosim.cli import main as cli_main
 from cosim.config.scenario import load_scenario, scenario_from_dict
+from cosim.explain.explanation import explain_run
 from cosim.explain.ladder import EFFECTS
-from cosim.explain.run import explain_run
-from cosim.infra.errors import InputError
 from cosim.infra.outputs import is_output
 from cosim.runs.runner import run_scenario
+
+# Not in `make test-fast` (issue 22): the explain ladder's 17 flights per run.
+pytestmark = pytest.mark.slow
 
 GAP_SIGNALS = ("fpa", "alpha", "vtas", "elevator", "stabilizer")
 
@@ -50,7 +51,10 @@ def _effect(view, name):
 def test_small_step_every_effect_is_small(tmp_path):
     """A 0.5 deg FPA step stays where the linearization holds: every effect's gap is below 0.05 deg
     in both views, and the shares of each view add up to one."""
-    path = _scenario_file(tmp_path, "small_step", """
+    path = _scenario_file(
+        tmp_path,
+        "small_step",
+        """
 verifies = "a 0.5 deg step, inside the linear range"
 duration_s = 30.0
 [actuators.stabilizer]
@@ -58,11 +62,14 @@ rate_limit_deg_s = 15.0
 [[reference.fpa]]
 time_s = 5.0
 fpa_deg = 0.5
-""")
+""",
+    )
     explain = explain_run(_run(tmp_path, path), workers=1, write_report=False)
     for view in ("closed_loop", "lock_step"):
         effects = explain[view]["effects"]
-        assert [e["name"] for e in effects] == list(EFFECTS if view == "closed_loop" else EFFECTS[2:])
+        assert [e["name"] for e in effects] == list(
+            EFFECTS if view == "closed_loop" else EFFECTS[2:]
+        )
         for e in effects:
             assert e["fpa_max_gap_deg"] < 0.05, (view, e)
         assert math.isclose(sum(e["share"] for e in effects), 1.0, rel_tol=1e-12)
@@ -77,7 +84,9 @@ def test_stabilizer_rate_limit_carries_the_closed_loop_gap(tmp_path):
     design model has no limits, so actuator_limits carries most of the closed-loop gap. Flown on two
     local worker processes (the parallel path)."""
     copy_shortened(["elev_jam_slow_stab"], tmp_path / "sc", 30.0)
-    explain = explain_run(_run(tmp_path, tmp_path / "sc" / "elev_jam_slow_stab.toml"), workers=2, write_report=False)
+    explain = explain_run(
+        _run(tmp_path, tmp_path / "sc" / "elev_jam_slow_stab.toml"), workers=2, write_report=False
+    )
     closed = explain["closed_loop"]
     assert [r["status"] for r in closed["rungs"]] == ["ok"] * 7
     assert closed["dominant"] == "actuator_limits"
@@ -87,9 +96,12 @@ def test_stabilizer_rate_limit_carries_the_closed_loop_gap(tmp_path):
 
 def test_loss_of_effectiveness_is_the_fault_model_in_lock_step(tmp_path):
     """The airframe's loss of effectiveness scales the stabilizer's whole moment, trim share
-    included; the paper's scales the deviation only: fault_model carries most of the lock-step gap."""
+    included; the paper's scales the deviation only: fault_model carries most of the lock-step
+    gap."""
     copy_shortened(["loe"], tmp_path / "sc", 25.0)
-    explain = explain_run(_run(tmp_path, tmp_path / "sc" / "loe.toml"), workers=1, write_report=False)
+    explain = explain_run(
+        _run(tmp_path, tmp_path / "sc" / "loe.toml"), workers=1, write_report=False
+    )
     lock = explain["lock_step"]
     assert lock["dominant"] == "fault_model"
     assert _effect(lock, "fault_model")["share"] > 0.5
@@ -101,7 +113,9 @@ def test_long_climb_is_the_atmosphere(tmp_path):
     """A long 3 deg climb (~250 m in 90 s) leaves the trim density and thrust lapse behind:
     atmosphere dominates both views."""
     copy_shortened(["long_climb"], tmp_path / "sc", 90.0)
-    explain = explain_run(_run(tmp_path, tmp_path / "sc" / "long_climb.toml"), workers=1, write_report=False)
+    explain = explain_run(
+        _run(tmp_path, tmp_path / "sc" / "long_climb.toml"), workers=1, write_report=False
+    )
     for view in ("closed_loop", "lock_step"):
         assert explain[view]["dominant"] == "atmosphere", view
         assert _effect(explain[view], "atmosphere")["share"] > 0.5
@@ -129,8 +143,10 @@ def test_outputs_and_their_provenance(loe_run):
     run_dir, explain = loe_run["dir"], loe_run["explain"]
     assert json.loads((run_dir / "explain.json").read_text()) == json.loads(json.dumps(explain))
     manifest = json.loads((run_dir / "manifest.json").read_text())
-    assert {"explain.json", "explain.parquet", "report.html"} <= set(manifest["cosim_output"]["files"])
-    assert is_output(run_dir, "run")           # a later run may still replace the folder
+    assert {"explain.json", "explain.parquet", "report.html"} <= set(
+        manifest["cosim_output"]["files"]
+    )
+    assert is_output(run_dir, "run")  # a later run may still replace the folder
     assert explain["scenario_hash"] == manifest["scenario_hash"] == loe_run["scenario"].hash
     assert explain["provenance"]["git_revision"] and explain["provenance"]["packages"]
     for view in ("closed_loop", "lock_step"):
@@ -141,7 +157,7 @@ def test_outputs_and_their_provenance(loe_run):
         for rung in explain[view]["rungs"]:
             assert rung["status"] == "ok"
             if rung.get("trim_error") is not None:
-                assert rung["trim_error"] < 1e-9       # every switch is the original at trim
+                assert rung["trim_error"] < 1e-9  # every switch is the original at trim
     series = pd.read_parquet(run_dir / "explain.parquet")
     assert len(series) == len(pd.read_parquet(run_dir / "timeseries.parquet"))
     for rung in ("design_model", *EFFECTS):
@@ -156,20 +172,26 @@ def test_rungs_end_at_the_run(loe_run):
     run_dir = loe_run["dir"]
     table = pd.read_parquet(run_dir / "timeseries.parquet")
     series = pd.read_parquet(run_dir / "explain.parquet")
-    np.testing.assert_array_equal(series["closed_loop.actuator_limits.fpa_rad"], table["linear_cl.fpa_rad"])
+    np.testing.assert_array_equal(
+        series["closed_loop.actuator_limits.fpa_rad"], table["linear_cl.fpa_rad"]
+    )
     for rung in ("rigid_body", "atmosphere", "aero_nonlinearity"):
-        np.testing.assert_array_equal(series[f"lock_step.{rung}.stabilizer_rad"], table["plant.stabilizer_rad"])
-    # Removing the fault model from the airframe leaves the fault-free part untouched before onset (15 s).
+        np.testing.assert_array_equal(
+            series[f"lock_step.{rung}.stabilizer_rad"], table["plant.stabilizer_rad"]
+        )
+    # Removing the fault model from the airframe leaves the fault-free part untouched before onset
+    # (15 s).
     before = table["time_s"] < 15.0
-    np.testing.assert_array_equal(series["closed_loop_without.fault_model.fpa_rad"][before],
-                                  table["plant.fpa_rad"][before])
+    np.testing.assert_array_equal(
+        series["closed_loop_without.fault_model.fpa_rad"][before], table["plant.fpa_rad"][before]
+    )
 
 
 def test_reinitialized_prediction(loe_run):
     """Restarted every 2.5 s its gap resets; restarted never (H = the run) it is the open-loop
     lock-step prediction itself."""
-    from cosim.explain.reinit import reinitialized_prediction
     from cosim.design.artifact import load_artifact
+    from cosim.explain.reinit import reinitialized_prediction
     from cosim.plants.actuators import TrimPoint
 
     run_dir, explain = loe_run["dir"], loe_run["explain"]
@@ -179,8 +201,13 @@ def test_reinitialized_prediction(loe_run):
     table = pd.read_parquet(run_dir / "timeseries.parquet")
     manifest = json.loads((run_dir / "manifest.json").read_text())
     scenario = scenario_from_dict(manifest["scenario"])
-    whole, segments = reinitialized_prediction(scenario, table, load_artifact(run_dir / "design.json"),
-                                               TrimPoint(**manifest["trim"]), scenario.duration_s)
+    whole, segments = reinitialized_prediction(
+        scenario,
+        table,
+        load_artifact(run_dir / "design.json"),
+        TrimPoint(**manifest["trim"]),
+        scenario.duration_s,
+    )
     assert segments == 1
     np.testing.assert_allclose(whole["fpa_rad"], table["linear.fpa_rad"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(whole["vtas_mps"], table["linear.vtas_mps"], rtol=0, atol=1e-10)
@@ -189,7 +216,9 @@ def test_reinitialized_prediction(loe_run):
 def test_manifest_scenario_rebuilds_every_shipped_scenario():
     from cosim import PROJECT_ROOT
 
-    for path in sorted((PROJECT_ROOT / "scenarios").rglob("*.toml")):   # the realistic ones: a profile
+    for path in sorted(
+        (PROJECT_ROOT / "scenarios").rglob("*.toml")
+    ):  # the realistic ones: a profile
         scenario = load_scenario(path)
         rebuilt = scenario_from_dict(json.loads(json.dumps(scenario.as_dict())))
         assert rebuilt == scenario and rebuilt.hash == scenario.hash, path.name
@@ -209,16 +238,19 @@ def _copy_run(loe_run, tmp_path):
     return folder
 
 
-@pytest.mark.parametrize("damage, message", [
-    ("no_folder", "is not a folder"),
-    ("a_file", "is not a folder"),
-    ("no_manifest", "is not a run folder"),
-    ("binary_manifest", "cannot be read as JSON"),
-    ("no_design", "the run's design is missing"),
-    ("edited_scenario", "scenario_hash"),
-    ("other_airframe_files", "other airframe files"),
-    ("foreign_explain", "is not the harness's"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        ("no_folder", "is not a folder"),
+        ("a_file", "is not a folder"),
+        ("no_manifest", "is not a run folder"),
+        ("binary_manifest", "cannot be read as JSON"),
+        ("no_design", "the run's design is missing"),
+        ("edited_scenario", "scenario_hash"),
+        ("other_airframe_files", "other airframe files"),
+        ("foreign_explain", "is not the harness's"),
+    ],
+)
 def test_bad_run_folders(loe_run, tmp_path, capsys, damage, message):
     folder = _copy_run(loe_run, tmp_path)
     manifest_path = folder / "manifest.json"
@@ -273,11 +305,15 @@ def test_bad_horizon_writes_nothing(loe_run, tmp_path, capsys):
 
 
 def test_an_airframe_without_switches_is_refused(tmp_path, capsys):
-    path = _scenario_file(tmp_path, "uncalibrated", """
+    path = _scenario_file(
+        tmp_path,
+        "uncalibrated",
+        """
 verifies = "the uncalibrated airframe has no ladder"
 duration_s = 5.0
 airframe = "b747_ftc_uncalibrated"
-""")
+""",
+    )
     out = tmp_path / "out"
     assert cli_main(["run", str(path), "--explain", "--out", str(out)]) == 2
     assert "no assumption-ladder switches" in capsys.readouterr().err
@@ -295,8 +331,19 @@ airframe = "b747_ftc_uncalibrated"
 def test_run_explain_in_one_go(tmp_path, capsys):
     copy_shortened(["stab_runaway"], tmp_path / "sc", 25.0)
     out = tmp_path / "run"
-    status = cli_main(["run", str(tmp_path / "sc" / "stab_runaway.toml"), "--out", str(out), "--explain",
-                       "--workers", "1", "--horizon", "3"])
+    status = cli_main(
+        [
+            "run",
+            str(tmp_path / "sc" / "stab_runaway.toml"),
+            "--out",
+            str(out),
+            "--explain",
+            "--workers",
+            "1",
+            "--horizon",
+            "3",
+        ]
+    )
     text = capsys.readouterr().out
     assert status in (0, 1)
     assert "closed loop: total FPA gap" in text and "re-initialized every 3 s" in text
@@ -309,7 +356,9 @@ def test_run_explain_in_one_go(tmp_path, capsys):
 def test_explain_on_dask(loe_run, tmp_path, dask_cluster):
     """The same rungs flown on a real loopback Dask cluster give the same numbers."""
     folder = _copy_run(loe_run, tmp_path)
-    explain = explain_run(folder, scheduler=dask_cluster.scheduler_address, horizon_s=2.5, write_report=False)
+    explain = explain_run(
+        folder, scheduler=dask_cluster.scheduler_address, horizon_s=2.5, write_report=False
+    )
     assert explain["timing"]["executor"]["kind"] == "dask"
     local = loe_run["explain"]
     for view in ("closed_loop", "lock_step"):
@@ -321,14 +370,31 @@ def test_nightly_explain_puts_each_dominant_effect_in_the_index(tmp_path):
     """A night with --explain: each run folder gets its explanation, the index its dominant effects;
     a scenario whose airframe has no ladder keeps its verdict and says why it was not explained."""
     scen = copy_shortened(["loe"], tmp_path / "sc", 20.0)
-    _scenario_file(scen, "uncalibrated", """
+    _scenario_file(
+        scen,
+        "uncalibrated",
+        """
 verifies = "the uncalibrated airframe flies; it has no ladder"
 duration_s = 5.0
 airframe = "b747_ftc_uncalibrated"
-""")
+""",
+    )
     out = tmp_path / "night"
-    status = cli_main(["nightly", str(scen), "--out", str(out), "--history", str(tmp_path / "h.sqlite"),
-                       "--workers", "2", "--baseline-root", str(tmp_path / "no_baselines"), "--explain"])
+    status = cli_main(
+        [
+            "nightly",
+            str(scen),
+            "--out",
+            str(out),
+            "--history",
+            str(tmp_path / "h.sqlite"),
+            "--workers",
+            "2",
+            "--baseline-root",
+            str(tmp_path / "no_baselines"),
+            "--explain",
+        ]
+    )
     assert status in (0, 1)
     summary = json.loads((out / "summary.json").read_text())
     entries = {e["name"]: e for e in summary["scenarios"]}
@@ -358,9 +424,13 @@ def test_explained_report_opens_in_a_browser(loe_run, tmp_path):
 
 
 def test_ladder_flies_the_runs_input_filter(tmp_path):
-    """A run whose controller reads filtered inputs: its closed-loop rungs read them filtered too, so
+    """A run whose controller reads filtered inputs: its closed-loop rungs read them filtered too,
+    so
     the linear rung with the airframe's actuators is still the run's linear_cl twin, bit for bit."""
-    path = _scenario_file(tmp_path, "filtered", """
+    path = _scenario_file(
+        tmp_path,
+        "filtered",
+        """
 verifies = "the ladder flies the run's input filter"
 duration_s = 10.0
 [controller]
@@ -370,10 +440,13 @@ rate_limit_deg_s = 15.0
 [[reference.fpa]]
 time_s = 2.0
 fpa_deg = 1.0
-""")
+""",
+    )
     run_dir = _run(tmp_path, path)
     explain_run(run_dir, workers=1, write_report=False)
     table = pd.read_parquet(run_dir / "timeseries.parquet")
     series = pd.read_parquet(run_dir / "explain.parquet")
     assert any(c.startswith("filt.") for c in table.columns)
-    np.testing.assert_array_equal(series["closed_loop.actuator_limits.fpa_rad"], table["linear_cl.fpa_rad"])
+    np.testing.assert_array_equal(
+        series["closed_loop.actuator_limits.fpa_rad"], table["linear_cl.fpa_rad"]
+    )

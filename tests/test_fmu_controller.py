@@ -2,8 +2,9 @@
 
 Every FMU flown here is built inside the test session (tests/fmu_builders.py: pythonfmu for FMI 2.0,
 pythonfmu3 for FMI 3.0 with array variables and a structural parameter, gcc for a C FMI 3.0 FMU with
-Float32 variables) and loaded by FMPy through the FMI binaries those packages ship or gcc made. The FMUs' Python slaves run in this interpreter, so their
-module-level ``EVENTS`` lists show what the FMI calls did.
+Float32 variables) and loaded by FMPy through the FMI binaries those packages ship or gcc made. The
+FMUs' Python slaves run in this interpreter, so their module-level ``EVENTS`` lists show what the
+FMI calls did.
 """
 
 import gc
@@ -12,13 +13,16 @@ import os
 import sys
 import zipfile
 
+import fmu_builders as builders
 import numpy as np
 import pytest
 
-import fmu_builders as builders
-from cosim.config.fmu_check import FmuPlan, check_fmu_controller
 from cosim.controllers.fmu import FmuController
+from cosim.controllers.fmu_check import FmuPlan, check_fmu_controller
 from cosim.infra.errors import ControllerFailure, ScenarioError
+
+# Not in `make test-fast` (issue 22): builds a dozen FMUs and flies them.
+pytestmark = pytest.mark.slow
 
 SOURCE = "scenarios/fmu_case.toml"
 COMMANDS = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd")
@@ -32,11 +36,15 @@ SPACE_IN = {"u": ["q_rad_s", "theta_rad", "vtas_mps"], "w": "fpa_error_rad"}
 def fmus(tmp_path_factory):
     """Every FMU and non-FMU file the tests use, built once per session."""
     root = tmp_path_factory.mktemp("fmus")
-    f = {"gain2": builders.build_gain2(root / "gain2"),
-         "space3": builders.build_space3(root / "space3"),
-         "me3": builders.build_me3(root / "me3"),
-         "fixed2": builders.build_gain2(root / "fixed2", module="cosim_gain2_fixed", fixed_step_s=0.01),
-         "c32": builders.build_c_lag32(root / "c32")}
+    f = {
+        "gain2": builders.build_gain2(root / "gain2"),
+        "space3": builders.build_space3(root / "space3"),
+        "me3": builders.build_me3(root / "me3"),
+        "fixed2": builders.build_gain2(
+            root / "fixed2", module="cosim_gain2_fixed", fixed_step_s=0.01
+        ),
+        "c32": builders.build_c_lag32(root / "c32"),
+    }
     f["win2"] = builders.without_platform(f["gain2"], root / "WinOnly2.fmu", "linux64")
     f["win3"] = builders.without_platform(f["space3"], root / "WinOnly3.fmu", "x86_64-linux")
     f["fmi1"] = builders.fmi1_fmu(root / "Old1.fmu")
@@ -57,7 +65,9 @@ def fmus(tmp_path_factory):
     with zipfile.ZipFile(root / "BadXml.fmu", "w") as z:
         z.writestr("modelDescription.xml", "<fmiModelDescription fmiVersion='2.0'><unclosed>")
     f["badxml"] = root / "BadXml.fmu"
-    with zipfile.ZipFile(root / "Invalid.fmu", "w") as z:   # well-formed XML the FMI 2.0 schema rejects
+    with zipfile.ZipFile(
+        root / "Invalid.fmu", "w"
+    ) as z:  # well-formed XML the FMI 2.0 schema rejects
         z.writestr("modelDescription.xml", "<fmiModelDescription fmiVersion='2.0' modelName='m'/>")
     f["invalid"] = root / "Invalid.fmu"
     # A stored (uncompressed) description with one byte flipped: the archive opens, its CRC fails.
@@ -81,8 +91,12 @@ def fly(controller, inputs, steps):
     """``steps`` ticks at the controller rate from t = 0 with inputs(t); the commands, rows."""
     context = controller.new_context(inputs(0.0))
     try:
-        return np.array([context.step(k / controller.rate_hz, inputs(k / controller.rate_hz))
-                         for k in range(steps)])
+        return np.array(
+            [
+                context.step(k / controller.rate_hz, inputs(k / controller.rate_hz))
+                for k in range(steps)
+            ]
+        )
     finally:
         context.close()
 
@@ -111,7 +125,8 @@ def test_the_fmi2_gain_fmu_flies_the_numbers_its_law_gives(fmus):
     t = np.arange(200) / 100
     # The slave evaluates the same double expressions in the same order: equal to the last bit.
     np.testing.assert_array_equal(u[:, 0], 3.0 * np.sin(3.0 * t) + 0.5)
-    # y_sum is the Euler integral x += u_b dt done in the step from t: after it, x(t + dt) includes u_b(t).
+    # y_sum is the Euler integral x += u_b dt done in the step from t: after it, x(t + dt) includes
+    # u_b(t).
     expected_sum = np.zeros(200)
     x = 0.0
     for k in range(200):
@@ -136,7 +151,9 @@ def test_an_fmi2_scalar_named_like_an_array_element_is_taken_by_its_name(fmus):
 
 def test_the_fmi3_array_fmu_flies_its_matrix_law(fmus):
     K = [[0.5, -1.0, 2.0], [1.5, 0.25, -0.75], [3.0, 0.0, 1.0]]
-    plan = check_fmu_controller(SOURCE, fmus["space3"], SPACE_IN, SPACE_OUT, {"K": K, "flag": True}, 120)
+    plan = check_fmu_controller(
+        SOURCE, fmus["space3"], SPACE_IN, SPACE_OUT, {"K": K, "flag": True}, 120
+    )
     assert plan.fmi_version == "3.0" and [v.shape for v in plan.inputs] == [(3,), ()]
     controller = FmuController(fmus["space3"], plan, 120, {"K": K, "flag": True})
     assert controller.input_names == ("q_rad_s", "theta_rad", "vtas_mps", "fpa_error_rad")
@@ -147,9 +164,10 @@ def test_the_fmi3_array_fmu_flies_its_matrix_law(fmus):
     u = fly(controller, inputs, 120)
     rows = np.array([inputs(k / 120) for k in range(120)])
     y = rows[:, :3] @ np.array(K).T + rows[:, 3:]
-    # numpy's matrix product in the slave and here: the same 3-term sums, to rounding (1e-14 relative).
+    # numpy's matrix product in the slave and here: the same 3-term sums, to rounding (1e-14
+    # relative).
     np.testing.assert_allclose(u[:, 0], y[:, 0], rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(u[:, 1], y[:, 2], rtol=1e-14, atol=1e-14)   # Y2[1][0] = y[2]
+    np.testing.assert_allclose(u[:, 1], y[:, 2], rtol=1e-14, atol=1e-14)  # Y2[1][0] = y[2]
     np.testing.assert_allclose(u[:, 2], rows[:, :3].sum(axis=1), rtol=1e-14)
     controller.close()
 
@@ -170,7 +188,9 @@ def test_the_c_fmu_flies_float32_and_float64_variables(fmus):
     t = np.arange(240) / 120
     # Float32 through and through: the input and the product are rounded to float32, exactly.
     np.testing.assert_array_equal(u[:, 0], np.float32(1.5) * (0.1 * np.sin(t)).astype(np.float32))
-    np.testing.assert_array_equal(u[:, 1], np.cumsum((2.0 - t) * (1 / 120)))  # the same sums in order
+    np.testing.assert_array_equal(
+        u[:, 1], np.cumsum((2.0 - t) * (1 / 120))
+    )  # the same sums in order
     np.testing.assert_array_equal(u[:, 2], t)
     controller.close()
 
@@ -180,8 +200,11 @@ def test_an_error_status_from_c_is_a_controller_failure_with_its_log(fmus):
     controller = FmuController(fmus["c32"], plan, 120, {})
     context = controller.new_context([0.0, 0.0])
     context.step(0.0, [0.0, 5.0])
-    with pytest.raises(ControllerFailure, match=r"^FMU CLag32.fmu: fmi3DoStep returned Error "
-                                                r"\(FMU log: u64 = 2e\+06 is too large\) at t = 0.00833333 s$"):
+    with pytest.raises(
+        ControllerFailure,
+        match=r"^FMU CLag32.fmu: fmi3DoStep returned Error "
+        r"\(FMU log: u64 = 2e\+06 is too large\) at t = 0.00833333 s$",
+    ):
         context.step(1 / 120, [0.0, 2e6])
     context.close()
     context.close()
@@ -190,7 +213,7 @@ def test_an_error_status_from_c_is_a_controller_failure_with_its_log(fmus):
 
 def test_a_structural_parameter_resizes_the_arrays_it_sizes(fmus):
     K = [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]
-    parameters = {"K": K, "m": 2}      # the structural parameter after the array it sizes
+    parameters = {"K": K, "m": 2}  # the structural parameter after the array it sizes
     inputs = {"u": ["q_rad_s", "theta_rad"], "w": "vtas_mps"}
     plan = check_fmu_controller(SOURCE, fmus["space3"], inputs, SPACE_OUT, parameters, 120)
     assert plan.parameter_by_name["K"].shape == (3, 2) and plan.inputs[0].shape == (2,)
@@ -202,7 +225,7 @@ def test_a_structural_parameter_resizes_the_arrays_it_sizes(fmus):
 
 
 def test_a_fixed_step_fmu_flies_at_a_rate_whose_period_is_a_multiple_of_its_step(fmus):
-    plan = gain_plan(fmus, fmu="fixed2", rate_hz=50)       # 0.02 s = 2 x its 0.01 s
+    plan = gain_plan(fmus, fmu="fixed2", rate_hz=50)  # 0.02 s = 2 x its 0.01 s
     assert plan.fixed_step_s == pytest.approx(0.01)
     controller = FmuController(fmus["fixed2"], plan, 50, {})
     u = fly(controller, lambda t: [1.0, 1.0], 4)
@@ -216,16 +239,16 @@ def test_two_flights_get_two_fresh_instances(fmus):
     for k in range(10):
         first.step(k / 100, [0.0, 1.0])
     second = controller.new_context([0.0, 1.0])
-    assert second.step(0.0, [0.0, 1.0])[1] == pytest.approx(0.01, rel=1e-15)   # its own integrator
+    assert second.step(0.0, [0.0, 1.0])[1] == pytest.approx(0.01, rel=1e-15)  # its own integrator
     assert first.step(0.1, [0.0, 1.0])[1] == pytest.approx(0.11, rel=1e-14)
     inside = str(controller._folder.path)
 
     def entries():
         return sum(1 for p in sys.path if p.startswith(inside))
 
-    assert entries() == 2          # pythonfmu puts the resources folder on sys.path per instance
+    assert entries() == 2  # pythonfmu puts the resources folder on sys.path per instance
     first.close()
-    assert entries() == 1          # the one the second instance still flies with stays
+    assert entries() == 1  # the one the second instance still flies with stays
     second.close()
     assert entries() == 0
     controller.close()
@@ -236,95 +259,509 @@ def test_two_flights_get_two_fresh_instances(fmus):
 
 G, S = GAIN_IN, SPACE_IN
 REFUSALS = [
-    ("missing file", "missing", G, GAIN_OUT, {}, 100, "controller.fmu", ["no such FMU file", "nowhere.fmu"]),
-    ("a directory", "dir", G, GAIN_OUT, {}, 100, "controller.fmu", ["is a directory", "extracted.fmu"]),
+    (
+        "missing file",
+        "missing",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["no such FMU file", "nowhere.fmu"],
+    ),
+    (
+        "a directory",
+        "dir",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["is a directory", "extracted.fmu"],
+    ),
     ("a fifo", "fifo", G, GAIN_OUT, {}, 100, "controller.fmu", ["not a regular file", "pipe.fmu"]),
-    ("text, not a zip", "text", G, GAIN_OUT, {}, 100, "controller.fmu", ["notes.fmu", "not a ZIP archive"]),
-    ("binary garbage", "garbage", G, GAIN_OUT, {}, 100, "controller.fmu", ["garbage.fmu", "not a ZIP archive"]),
-    ("truncated archive", "truncated", G, GAIN_OUT, {}, 100, "controller.fmu", ["truncated.fmu", "not a ZIP"]),
-    ("damaged member", "damaged", G, GAIN_OUT, {}, 100, "controller.fmu", ["Damaged.fmu", "damaged", "CRC"]),
-    ("no model description", "nodesc", G, GAIN_OUT, {}, 100, "controller.fmu",
-     ["NoDescription.fmu", "no modelDescription.xml"]),
-    ("malformed xml", "badxml", G, GAIN_OUT, {}, 100, "controller.fmu", ["BadXml.fmu", "not valid XML"]),
-    ("schema-invalid", "invalid", G, GAIN_OUT, {}, 100, "controller.fmu", ["Invalid.fmu", "cannot be read by FMPy"]),
-    ("FMI 1.0", "fmi1", {"u_a": "q_rad_s"}, GAIN_OUT, {}, 100, "controller.fmu", ["Old1.fmu", "FMI 1.0"]),
-    ("model exchange only", "me3", {"u": "q_rad_s"}, GAIN_OUT, {}, 100, "controller.fmu",
-     ["CosimMe3.fmu", "no CoSimulation", "model exchange"]),
-    ("no linux64 binary", "win2", G, GAIN_OUT, {}, 100, "controller.fmu", ["WinOnly2.fmu", "linux64", "win64"]),
-    ("no x86_64-linux binary", "win3", S, SPACE_OUT, {}, 100, "controller.fmu",
-     ["WinOnly3.fmu", "x86_64-linux", "x86_64-windows"]),
-    ("fixed step, period not a multiple", "fixed2", G, GAIN_OUT, {}, 120, "controller.fmu",
-     ["CosimGain2Fixed.fmu", "0.01 s", "1/120", "not a multiple"]),
+    (
+        "text, not a zip",
+        "text",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["notes.fmu", "not a ZIP archive"],
+    ),
+    (
+        "binary garbage",
+        "garbage",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["garbage.fmu", "not a ZIP archive"],
+    ),
+    (
+        "truncated archive",
+        "truncated",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["truncated.fmu", "not a ZIP"],
+    ),
+    (
+        "damaged member",
+        "damaged",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["Damaged.fmu", "damaged", "CRC"],
+    ),
+    (
+        "no model description",
+        "nodesc",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["NoDescription.fmu", "no modelDescription.xml"],
+    ),
+    (
+        "malformed xml",
+        "badxml",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["BadXml.fmu", "not valid XML"],
+    ),
+    (
+        "schema-invalid",
+        "invalid",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["Invalid.fmu", "cannot be read by FMPy"],
+    ),
+    (
+        "FMI 1.0",
+        "fmi1",
+        {"u_a": "q_rad_s"},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["Old1.fmu", "FMI 1.0"],
+    ),
+    (
+        "model exchange only",
+        "me3",
+        {"u": "q_rad_s"},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["CosimMe3.fmu", "no CoSimulation", "model exchange"],
+    ),
+    (
+        "no linux64 binary",
+        "win2",
+        G,
+        GAIN_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["WinOnly2.fmu", "linux64", "win64"],
+    ),
+    (
+        "no x86_64-linux binary",
+        "win3",
+        S,
+        SPACE_OUT,
+        {},
+        100,
+        "controller.fmu",
+        ["WinOnly3.fmu", "x86_64-linux", "x86_64-windows"],
+    ),
+    (
+        "fixed step, period not a multiple",
+        "fixed2",
+        G,
+        GAIN_OUT,
+        {},
+        120,
+        "controller.fmu",
+        ["CosimGain2Fixed.fmu", "0.01 s", "1/120", "not a multiple"],
+    ),
     # FMI 2.0 variables
-    ("missing input", "gain2", {"u_z": "q_rad_s"}, GAIN_OUT, {}, 100, "controller.inputs.u_z", ["'u_z'", "no variable"]),
-    ("input that is an output", "gain2", {"y_gain": "q_rad_s"}, GAIN_OUT, {}, 100, "controller.inputs.y_gain",
-     ["'y_gain'", "causality 'output'"]),
-    ("input that is local", "gain2", {"x_state": "q_rad_s"}, GAIN_OUT, {}, 100, "controller.inputs.x_state",
-     ["'x_state'", "causality 'local'"]),
-    ("Integer input", "gain2", {"i_in": "q_rad_s"}, GAIN_OUT, {}, 100, "controller.inputs.i_in", ["'i_in'", "Integer", "Real"]),
-    ("scalar input given a list", "gain2", {"u_a": ["q_rad_s", "vtas_mps"]}, GAIN_OUT, {}, 100,
-     "controller.inputs.u_a", ["'u_a'", "scalar"]),
-    ("missing output", "gain2", G, {**GAIN_OUT, "epr_cmd": "y_thrust"}, {}, 100, "controller.outputs.epr_cmd",
-     ["'y_thrust'", "no variable"]),
-    ("output that is an input", "gain2", G, {**GAIN_OUT, "epr_cmd": "u_c"}, {}, 100, "controller.outputs.epr_cmd",
-     ["'u_c'", "causality 'input'"]),
-    ("Integer output", "gain2", G, {**GAIN_OUT, "epr_cmd": "i_out"}, {}, 100, "controller.outputs.epr_cmd",
-     ["'i_out'", "Integer"]),
-    ("index on a scalar output", "gain2", G, {**GAIN_OUT, "elevator_cmd_rad": "y_gain[0]"}, {}, 100,
-     "controller.outputs.elevator_cmd_rad", ["'y_gain'", "scalar"]),
-    ("missing parameter", "gain2", G, GAIN_OUT, {"gain": 1.0}, 100, "controller.parameters.gain", ["'gain'", "no variable"]),
-    ("parameter that is an input", "gain2", G, GAIN_OUT, {"u_a": 1.0}, 100, "controller.parameters.u_a",
-     ["'u_a'", "causality 'input'"]),
-    ("calculated parameter", "gain2", G, GAIN_OUT, {"k2": 1.0}, 100, "controller.parameters.k2",
-     ["'k2'", "calculatedParameter"]),
-    ("Real parameter given a boolean", "gain2", G, GAIN_OUT, {"k": True}, 100, "controller.parameters.k",
-     ["'k'", "not a number"]),
-    ("Real parameter given text", "gain2", G, GAIN_OUT, {"k": "fast"}, 100, "controller.parameters.k",
-     ["'k'", "not a number"]),
-    ("Real parameter not finite", "gain2", G, GAIN_OUT, {"k": math.inf}, 100, "controller.parameters.k",
-     ["'k'", "not finite"]),
-    ("Integer parameter given a float", "gain2", G, GAIN_OUT, {"count": 1.5}, 100, "controller.parameters.count",
-     ["'count'", "not an integer"]),
-    ("Integer parameter out of range", "gain2", G, GAIN_OUT, {"count": 2**40}, 100, "controller.parameters.count",
-     ["'count'", "outside its range"]),
-    ("Boolean parameter given a number", "gain2", G, GAIN_OUT, {"enabled": 1}, 100, "controller.parameters.enabled",
-     ["'enabled'", "Boolean"]),
-    ("scalar parameter given a list", "gain2", G, GAIN_OUT, {"k": [1.0, 2.0]}, 100, "controller.parameters.k",
-     ["'k'", "scalar"]),
+    (
+        "missing input",
+        "gain2",
+        {"u_z": "q_rad_s"},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.inputs.u_z",
+        ["'u_z'", "no variable"],
+    ),
+    (
+        "input that is an output",
+        "gain2",
+        {"y_gain": "q_rad_s"},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.inputs.y_gain",
+        ["'y_gain'", "causality 'output'"],
+    ),
+    (
+        "input that is local",
+        "gain2",
+        {"x_state": "q_rad_s"},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.inputs.x_state",
+        ["'x_state'", "causality 'local'"],
+    ),
+    (
+        "Integer input",
+        "gain2",
+        {"i_in": "q_rad_s"},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.inputs.i_in",
+        ["'i_in'", "Integer", "Real"],
+    ),
+    (
+        "scalar input given a list",
+        "gain2",
+        {"u_a": ["q_rad_s", "vtas_mps"]},
+        GAIN_OUT,
+        {},
+        100,
+        "controller.inputs.u_a",
+        ["'u_a'", "scalar"],
+    ),
+    (
+        "missing output",
+        "gain2",
+        G,
+        {**GAIN_OUT, "epr_cmd": "y_thrust"},
+        {},
+        100,
+        "controller.outputs.epr_cmd",
+        ["'y_thrust'", "no variable"],
+    ),
+    (
+        "output that is an input",
+        "gain2",
+        G,
+        {**GAIN_OUT, "epr_cmd": "u_c"},
+        {},
+        100,
+        "controller.outputs.epr_cmd",
+        ["'u_c'", "causality 'input'"],
+    ),
+    (
+        "Integer output",
+        "gain2",
+        G,
+        {**GAIN_OUT, "epr_cmd": "i_out"},
+        {},
+        100,
+        "controller.outputs.epr_cmd",
+        ["'i_out'", "Integer"],
+    ),
+    (
+        "index on a scalar output",
+        "gain2",
+        G,
+        {**GAIN_OUT, "elevator_cmd_rad": "y_gain[0]"},
+        {},
+        100,
+        "controller.outputs.elevator_cmd_rad",
+        ["'y_gain'", "scalar"],
+    ),
+    (
+        "missing parameter",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"gain": 1.0},
+        100,
+        "controller.parameters.gain",
+        ["'gain'", "no variable"],
+    ),
+    (
+        "parameter that is an input",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"u_a": 1.0},
+        100,
+        "controller.parameters.u_a",
+        ["'u_a'", "causality 'input'"],
+    ),
+    (
+        "calculated parameter",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"k2": 1.0},
+        100,
+        "controller.parameters.k2",
+        ["'k2'", "calculatedParameter"],
+    ),
+    (
+        "Real parameter given a boolean",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"k": True},
+        100,
+        "controller.parameters.k",
+        ["'k'", "not a number"],
+    ),
+    (
+        "Real parameter given text",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"k": "fast"},
+        100,
+        "controller.parameters.k",
+        ["'k'", "not a number"],
+    ),
+    (
+        "Real parameter not finite",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"k": math.inf},
+        100,
+        "controller.parameters.k",
+        ["'k'", "not finite"],
+    ),
+    (
+        "Integer parameter given a float",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"count": 1.5},
+        100,
+        "controller.parameters.count",
+        ["'count'", "not an integer"],
+    ),
+    (
+        "Integer parameter out of range",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"count": 2**40},
+        100,
+        "controller.parameters.count",
+        ["'count'", "outside its range"],
+    ),
+    (
+        "Boolean parameter given a number",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"enabled": 1},
+        100,
+        "controller.parameters.enabled",
+        ["'enabled'", "Boolean"],
+    ),
+    (
+        "scalar parameter given a list",
+        "gain2",
+        G,
+        GAIN_OUT,
+        {"k": [1.0, 2.0]},
+        100,
+        "controller.parameters.k",
+        ["'k'", "scalar"],
+    ),
     # FMI 3.0 arrays
-    ("array input given one signal", "space3", {**S, "u": "q_rad_s"}, SPACE_OUT, {}, 120, "controller.inputs.u",
-     ["'u'", "array of shape (3,)"]),
-    ("array input of the wrong size", "space3", {**S, "u": ["q_rad_s", "theta_rad"]}, SPACE_OUT, {}, 120,
-     "controller.inputs.u", ["'u'", "(3,)", "gives 2 signals"]),
-    ("array sized by the scenario's structural value", "space3", S, SPACE_OUT, {"m": 2}, 120,
-     "controller.inputs.u", ["'u'", "shape (2,)", "gives 3 signals"]),
-    ("Int32 input", "space3", {**S, "count_in": "q_rad_s"}, SPACE_OUT, {}, 120, "controller.inputs.count_in",
-     ["'count_in'", "Int32", "Float64"]),
-    ("array output without an index", "space3", S, {**SPACE_OUT, "elevator_cmd_rad": "y"}, {}, 120,
-     "controller.outputs.elevator_cmd_rad", ["'y'", "array", "y[0]"]),
-    ("index out of range", "space3", S, {**SPACE_OUT, "elevator_cmd_rad": "y[3]"}, {}, 120,
-     "controller.outputs.elevator_cmd_rad", ["'y'", "index 3", "out of range"]),
-    ("2-D index out of range", "space3", S, {**SPACE_OUT, "stabilizer_cmd_rad": "Y2[0, 2]"}, {}, 120,
-     "controller.outputs.stabilizer_cmd_rad", ["'Y2'", "index 2", "out of range"]),
-    ("too few indices", "space3", S, {**SPACE_OUT, "stabilizer_cmd_rad": "Y2[1]"}, {}, 120,
-     "controller.outputs.stabilizer_cmd_rad", ["'Y2'", "2 dimension"]),
-    ("index on a scalar FMI 3.0 output", "space3", S, {**SPACE_OUT, "epr_cmd": "z[0]"}, {}, 120,
-     "controller.outputs.epr_cmd", ["'z'", "scalar"]),
-    ("matrix of the wrong shape", "space3", S, SPACE_OUT, {"K": [[1.0, 2.0, 3.0]]}, 120, "controller.parameters.K",
-     ["'K'", "(3, 3)", "(1, 3)"]),
-    ("matrix given a scalar", "space3", S, SPACE_OUT, {"K": 1.0}, 120, "controller.parameters.K", ["'K'", "array"]),
-    ("ragged matrix", "space3", S, SPACE_OUT, {"K": [[1.0, 2.0, 3.0], [1.0], [1.0, 2.0, 3.0]]}, 120,
-     "controller.parameters.K", ["'K'", "ragged"]),
-    ("structural parameter given a float", "space3", S, SPACE_OUT, {"m": 2.0}, 120, "controller.parameters.m",
-     ["'m'", "UInt64", "not an integer"]),
-    ("structural parameter below zero", "space3", S, SPACE_OUT, {"m": -1}, 120, "controller.parameters.m",
-     ["'m'", "outside its range"]),
-    ("Float32 parameter beyond its range", "c32", C32_IN, C32_OUT, {"gain32": 1e39}, 120,
-     "controller.parameters.gain32", ["'gain32'", "Float32", "beyond its range"]),
-    ("Float32 input given a list", "c32", {**C32_IN, "u32": ["q_rad_s"]}, C32_OUT, {}, 120,
-     "controller.inputs.u32", ["'u32'", "scalar"]),
-    ("FMI 3.0 Boolean given a number", "space3", S, SPACE_OUT, {"flag": 0}, 120, "controller.parameters.flag",
-     ["'flag'", "Boolean"]),
+    (
+        "array input given one signal",
+        "space3",
+        {**S, "u": "q_rad_s"},
+        SPACE_OUT,
+        {},
+        120,
+        "controller.inputs.u",
+        ["'u'", "array of shape (3,)"],
+    ),
+    (
+        "array input of the wrong size",
+        "space3",
+        {**S, "u": ["q_rad_s", "theta_rad"]},
+        SPACE_OUT,
+        {},
+        120,
+        "controller.inputs.u",
+        ["'u'", "(3,)", "gives 2 signals"],
+    ),
+    (
+        "array sized by the scenario's structural value",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"m": 2},
+        120,
+        "controller.inputs.u",
+        ["'u'", "shape (2,)", "gives 3 signals"],
+    ),
+    (
+        "Int32 input",
+        "space3",
+        {**S, "count_in": "q_rad_s"},
+        SPACE_OUT,
+        {},
+        120,
+        "controller.inputs.count_in",
+        ["'count_in'", "Int32", "Float64"],
+    ),
+    (
+        "array output without an index",
+        "space3",
+        S,
+        {**SPACE_OUT, "elevator_cmd_rad": "y"},
+        {},
+        120,
+        "controller.outputs.elevator_cmd_rad",
+        ["'y'", "array", "y[0]"],
+    ),
+    (
+        "index out of range",
+        "space3",
+        S,
+        {**SPACE_OUT, "elevator_cmd_rad": "y[3]"},
+        {},
+        120,
+        "controller.outputs.elevator_cmd_rad",
+        ["'y'", "index 3", "out of range"],
+    ),
+    (
+        "2-D index out of range",
+        "space3",
+        S,
+        {**SPACE_OUT, "stabilizer_cmd_rad": "Y2[0, 2]"},
+        {},
+        120,
+        "controller.outputs.stabilizer_cmd_rad",
+        ["'Y2'", "index 2", "out of range"],
+    ),
+    (
+        "too few indices",
+        "space3",
+        S,
+        {**SPACE_OUT, "stabilizer_cmd_rad": "Y2[1]"},
+        {},
+        120,
+        "controller.outputs.stabilizer_cmd_rad",
+        ["'Y2'", "2 dimension"],
+    ),
+    (
+        "index on a scalar FMI 3.0 output",
+        "space3",
+        S,
+        {**SPACE_OUT, "epr_cmd": "z[0]"},
+        {},
+        120,
+        "controller.outputs.epr_cmd",
+        ["'z'", "scalar"],
+    ),
+    (
+        "matrix of the wrong shape",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"K": [[1.0, 2.0, 3.0]]},
+        120,
+        "controller.parameters.K",
+        ["'K'", "(3, 3)", "(1, 3)"],
+    ),
+    (
+        "matrix given a scalar",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"K": 1.0},
+        120,
+        "controller.parameters.K",
+        ["'K'", "array"],
+    ),
+    (
+        "ragged matrix",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"K": [[1.0, 2.0, 3.0], [1.0], [1.0, 2.0, 3.0]]},
+        120,
+        "controller.parameters.K",
+        ["'K'", "ragged"],
+    ),
+    (
+        "structural parameter given a float",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"m": 2.0},
+        120,
+        "controller.parameters.m",
+        ["'m'", "UInt64", "not an integer"],
+    ),
+    (
+        "structural parameter below zero",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"m": -1},
+        120,
+        "controller.parameters.m",
+        ["'m'", "outside its range"],
+    ),
+    (
+        "Float32 parameter beyond its range",
+        "c32",
+        C32_IN,
+        C32_OUT,
+        {"gain32": 1e39},
+        120,
+        "controller.parameters.gain32",
+        ["'gain32'", "Float32", "beyond its range"],
+    ),
+    (
+        "Float32 input given a list",
+        "c32",
+        {**C32_IN, "u32": ["q_rad_s"]},
+        C32_OUT,
+        {},
+        120,
+        "controller.inputs.u32",
+        ["'u32'", "scalar"],
+    ),
+    (
+        "FMI 3.0 Boolean given a number",
+        "space3",
+        S,
+        SPACE_OUT,
+        {"flag": 0},
+        120,
+        "controller.parameters.flag",
+        ["'flag'", "Boolean"],
+    ),
 ]
 
 
@@ -346,9 +783,15 @@ def test_a_mapping_the_fmu_cannot_fly_is_refused_naming_the_key_and_the_variable
 
 def test_an_fmu_error_mid_flight_is_a_controller_failure_with_its_message(fmus):
     for fmu, plan, inputs0 in (
-            ("gain2", gain_plan(fmus, {"fail_at": 0.03}), [0.0, 1.0]),
-            ("space3", check_fmu_controller(SOURCE, fmus["space3"], SPACE_IN, SPACE_OUT, {"fail_at": 0.03}, 100),
-             [0.0, 0.0, 90.0, 0.0])):
+        ("gain2", gain_plan(fmus, {"fail_at": 0.03}), [0.0, 1.0]),
+        (
+            "space3",
+            check_fmu_controller(
+                SOURCE, fmus["space3"], SPACE_IN, SPACE_OUT, {"fail_at": 0.03}, 100
+            ),
+            [0.0, 0.0, 90.0, 0.0],
+        ),
+    ):
         parameters = {"fail_at": 0.03}
         controller = FmuController(fmus[fmu], plan, 100, parameters)
         context = controller.new_context(inputs0)
@@ -376,12 +819,15 @@ def test_an_error_status_is_freed_without_terminate_and_a_stop_request_is_termin
     controller, context = space_context(fmus, {"error_at": 0.02})
     context.step(0.0, [0.0, 0.0, 90.0, 0.0])
     context.step(0.01, [0.0, 0.0, 90.0, 0.0])
-    with pytest.raises(ControllerFailure, match=r"fmi3DoStep returned Error \(FMU log: commanded error "
-                                                r"status at t = 0.02\) at t = 0.02 s"):
+    with pytest.raises(
+        ControllerFailure,
+        match=r"fmi3DoStep returned Error \(FMU log: commanded error "
+        r"status at t = 0.02\) at t = 0.02 s",
+    ):
         context.step(0.02, [0.0, 0.0, 90.0, 0.0])
     gc.collect()
     mark = len(events("cosim_space3"))
-    context.close()   # after fmi3Error the standard allows fmi3FreeInstance, not fmi3Terminate
+    context.close()  # after fmi3Error the standard allows fmi3FreeInstance, not fmi3Terminate
     gc.collect()
     assert events("cosim_space3")[mark:] == ["freed"]
     controller.close()
@@ -399,7 +845,9 @@ def test_an_error_status_is_freed_without_terminate_and_a_stop_request_is_termin
 
 
 def test_a_non_finite_command_is_a_controller_failure_naming_the_output(fmus):
-    controller = FmuController(fmus["gain2"], gain_plan(fmus, {"nan_at": 0.02}), 100, {"nan_at": 0.02})
+    controller = FmuController(
+        fmus["gain2"], gain_plan(fmus, {"nan_at": 0.02}), 100, {"nan_at": 0.02}
+    )
     context = controller.new_context([1.0, 1.0])
     context.step(0.0, [1.0, 1.0])
     context.step(0.01, [1.0, 1.0])
@@ -410,7 +858,9 @@ def test_a_non_finite_command_is_a_controller_failure_naming_the_output(fmus):
 
 
 def test_an_fmu_that_fails_to_initialize_is_a_controller_failure_and_is_freed(fmus):
-    controller = FmuController(fmus["gain2"], gain_plan(fmus, {"fail_at": -1.0}), 100, {"fail_at": -1.0})
+    controller = FmuController(
+        fmus["gain2"], gain_plan(fmus, {"fail_at": -1.0}), 100, {"fail_at": -1.0}
+    )
     with pytest.raises(ControllerFailure, match=r"refuses to initialize.*during initialization"):
         controller.new_context([0.0, 0.0])
     controller.close()
@@ -422,19 +872,19 @@ def test_close_terminates_and_frees_once_and_removes_the_extracted_fmu(fmus):
     assert (folder / "modelDescription.xml").is_file()
     context = controller.new_context([0.0, 0.0])
     context.step(0.0, [0.0, 0.0])
-    gc.collect()   # slaves of earlier tests, already freed, are collected here, not after the mark
+    gc.collect()  # slaves of earlier tests, already freed, are collected here, not after the mark
     mark = len(events("cosim_gain2"))
     context.close()
-    gc.collect()   # the Python slave holds reference cycles of its own: freed on collection
+    gc.collect()  # the Python slave holds reference cycles of its own: freed on collection
     assert events("cosim_gain2")[mark:] == ["terminate", "freed"]
     context.close()
     gc.collect()
-    assert events("cosim_gain2")[mark:] == ["terminate", "freed"]     # the second close is a no-op
+    assert events("cosim_gain2")[mark:] == ["terminate", "freed"]  # the second close is a no-op
     with pytest.raises(ControllerFailure, match="after it was closed"):
         context.step(0.01, [0.0, 0.0])
     controller.close()
     assert not folder.exists()
-    assert not [p for p in sys.path if str(folder) in p]   # pythonfmu's sys.path entry went with it
+    assert not [p for p in sys.path if str(folder) in p]  # pythonfmu's sys.path entry went with it
     controller.close()
     with pytest.raises(RuntimeError, match="closed"):
         controller.new_context([0.0, 0.0])
@@ -486,8 +936,10 @@ def test_the_controller_takes_only_the_plan_it_was_checked_with(fmus):
 # On the airframe
 
 
-def test_an_fmu_failing_mid_flight_on_the_airframe_fails_the_run_keeps_the_data_and_is_freed(fmus, tmp_path):
-    """``kind = "fmu"`` end to end: the scenario's mapping is checked at load, the airframe flies
+def test_an_fmu_failing_mid_flight_on_the_airframe_fails_the_run_keeps_the_data_and_is_freed(
+    fmus, tmp_path
+):
+    """``kind = "fmu"`` end to end: the mapping is checked by the assembly, the airframe flies
     the FMU (zero gain: the trim commands), and the FMU's error at 1 s ends the run as failed with
     its message, the rows before it kept and the instance freed."""
     from cosim.config.scenario import load_scenario
@@ -503,7 +955,7 @@ duration_s = 3.0
 
 [controller]
 kind = "fmu"
-fmu = "{fmus['gain2']}"
+fmu = "{fmus["gain2"]}"
 [controller.inputs]
 u_a = "q_rad_s"
 u_b = "fpa_error_rad"
@@ -517,7 +969,10 @@ fail_at = 1.0
 """)
     scenario = load_scenario(path)
     assert scenario.controller.kind == "fmu" and len(scenario.controller.sha256) == 64
-    before, instantiated = events("cosim_gain2").count("freed"), events("cosim_gain2").count("instantiate")
+    before, instantiated = (
+        events("cosim_gain2").count("freed"),
+        events("cosim_gain2").count("instantiate"),
+    )
     flown = fly_scenario(scenario, progress=False)
     assert flown.outcome.status is RunStatus.FAILED
     assert "controller failure at t = 1.000 s: FMU" in flown.outcome.reason

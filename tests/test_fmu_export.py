@@ -24,8 +24,11 @@ from cosim import PROJECT_ROOT
 from cosim.cli import main as cli_main
 from cosim.config.scenario import DEFAULT_DELTA, PAPER_RHO
 from cosim.controllers.fmu_slave import ism_uio_slave
-from cosim.controllers.ism_uio import Controller
+from cosim.controllers.ism_uio import IsmUioController
 from cosim.infra.provenance import hash_object
+
+# Not in `make test-fast` (issue 22): builds and flies exported FMUs.
+pytestmark = pytest.mark.slow
 
 INPUTS = ("q_rad_s", "vtas_mps", "theta_rad", "fpa_ref_rad")
 OUTPUTS = ("elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd", "sigma")
@@ -39,8 +42,12 @@ class SteppedFmu:
         refs = {v.name: v.valueReference for v in self.md.modelVariables}
         self.inputs = [refs[n] for n in INPUTS]
         self.outputs = [refs[n] for n in OUTPUTS]
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path), str(folder)),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="test")
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=extract(str(path), str(folder)),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName="test",
+        )
         self.fmu.instantiate(loggingOn=logging_on)
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
@@ -60,10 +67,14 @@ def excursion(trim, rate_hz, n_steps):
     """Measurements and reference (absolute) moving about the trim: rows [q, V, theta, fpa_ref]."""
     t = np.arange(n_steps) / rate_hz
     ramp = np.where(t > 1.0, 1.0 - np.exp(-(t - 1.0) / 0.5), 0.0)
-    return np.column_stack([0.02 * np.sin(2 * np.pi * 0.4 * t),
-                            trim.vtas_mps + 1.5 * np.sin(2 * np.pi * 0.1 * t),
-                            trim.theta_rad + 0.02 * np.sin(2 * np.pi * 0.3 * t + 0.5),
-                            trim.fpa_rad + math.radians(3.0) * ramp])
+    return np.column_stack(
+        [
+            0.02 * np.sin(2 * np.pi * 0.4 * t),
+            trim.vtas_mps + 1.5 * np.sin(2 * np.pi * 0.1 * t),
+            trim.theta_rad + 0.02 * np.sin(2 * np.pi * 0.3 * t + 0.5),
+            trim.fpa_rad + math.radians(3.0) * ramp,
+        ]
+    )
 
 
 def native_commands(controller, rows):
@@ -100,7 +111,9 @@ def native_default():
     with JSBSimPlant(aircraft="b747_ftc", rate_hz=120) as plant:
         trim = plant.trim()
     data = design.data if hasattr(design, "data") else dict(design)
-    controller = Controller.from_design(data, trim, 120, rho=PAPER_RHO, delta=DEFAULT_DELTA, mode="fixed")
+    controller = IsmUioController.from_design(
+        data, trim, 120, rho=PAPER_RHO, delta=DEFAULT_DELTA, mode="fixed"
+    )
     return controller, trim, design.to_dict()
 
 
@@ -109,7 +122,7 @@ def default_fmu(tmp_path_factory):
     folder = tmp_path_factory.mktemp("export")
     out = folder / "ism_uio.fmu"
     assert cli_main(["export-fmu", "--out", str(out)]) == 0
-    assert sorted(os.listdir(folder)) == ["ism_uio.fmu"]          # no temporary left beside it
+    assert sorted(os.listdir(folder)) == ["ism_uio.fmu"]  # no temporary left beside it
     return out
 
 
@@ -121,10 +134,17 @@ def test_the_fmu_is_fmi2_cosimulation_with_the_harness_names(default_fmu, native
     assert md.coSimulation.canHandleVariableCommunicationStepSize is False
     assert float(md.defaultExperiment.stepSize) == 1.0 / 120
     found = {v.name: (v.causality, v.type) for v in md.modelVariables}
-    assert found == {**{n: ("input", "Real") for n in INPUTS}, **{n: ("output", "Real") for n in OUTPUTS}}
+    assert found == {
+        **{n: ("input", "Real") for n in INPUTS},
+        **{n: ("output", "Real") for n in OUTPUTS},
+    }
     starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "input"}
-    assert starts == {"q_rad_s": 0.0, "vtas_mps": trim.vtas_mps, "theta_rad": trim.theta_rad,
-                      "fpa_ref_rad": trim.fpa_rad}
+    assert starts == {
+        "q_rad_s": 0.0,
+        "vtas_mps": trim.vtas_mps,
+        "theta_rad": trim.theta_rad,
+        "fpa_ref_rad": trim.fpa_rad,
+    }
 
     info = resources_json(default_fmu)
     design_hash = hash_object(design_json)
@@ -144,8 +164,14 @@ def test_the_fmu_bakes_the_native_controller_exactly(default_fmu, native_default
         with z.open(f"resources/{ism_uio_slave.DESIGN_FILE}") as fh:
             baked = dict(np.load(fh, allow_pickle=False))
     for name in ("M", "u_nl", "z0_map"):
-        assert baked[name].dtype == np.float64 and np.array_equal(baked[name], getattr(controller, name)), name
-    assert (baked["rho"].item(), baked["delta"].item(), baked["rate_hz"].item()) == (controller.rho, controller.delta, 120)
+        assert baked[name].dtype == np.float64 and np.array_equal(
+            baked[name], getattr(controller, name)
+        ), name
+    assert (baked["rho"].item(), baked["delta"].item(), baked["rate_hz"].item()) == (
+        controller.rho,
+        controller.delta,
+        120,
+    )
 
 
 def test_the_fmu_steps_like_the_native_controller(default_fmu, native_default, tmp_path):
@@ -154,41 +180,57 @@ def test_the_fmu_steps_like_the_native_controller(default_fmu, native_default, t
     native = native_commands(controller, rows)
     fmu = fmu_commands(default_fmu, tmp_path, rows, 120)
     diff = np.abs(fmu - native).max()
-    print(f"\nFMU vs native, 600 steps at 120 Hz: max |difference| = {diff:.3g} "
-          f"(commands and sigma; sigma reached {np.abs(native[:, 3]).max():.3g})")
-    assert np.abs(native[:, 3]).max() > 0.01                  # the sliding term was at work
+    print(
+        f"\nFMU vs native, 600 steps at 120 Hz: max |difference| = {diff:.3g} "
+        f"(commands and sigma; sigma reached {np.abs(native[:, 3]).max():.3g})"
+    )
+    assert np.abs(native[:, 3]).max() > 0.01  # the sliding term was at work
     assert diff == 0.0, "the slave repeats the native arithmetic: bit-identical commands"
 
 
 def test_an_adaptive_scenario_at_60_hz(tmp_path):
     from cosim.config.scenario import load_scenario
-    from cosim.runs.runner import jsbsim_plant, load_design, make_controller, trim_airframe
+    from cosim.runs.assemble import assemble
 
     scenario = tmp_path / "adaptive.toml"
-    scenario.write_text('[scenario]\nname = "adaptive"\nverifies = "export"\nduration_s = 5.0\n'
-                        '[timing]\nplant_rate_hz = 120\ncontroller_rate_hz = 60\n'
-                        '[initial]\nvtas_mps = 95.0\n[controller]\nadaptive_rho = true\ndelta = 0.1\n',
-                        encoding="utf-8")
+    scenario.write_text(
+        '[scenario]\nname = "adaptive"\nverifies = "export"\nduration_s = 5.0\n'
+        "[timing]\nplant_rate_hz = 120\ncontroller_rate_hz = 60\n"
+        "[initial]\nvtas_mps = 95.0\n[controller]\nadaptive_rho = true\ndelta = 0.1\n",
+        encoding="utf-8",
+    )
     out = tmp_path / "adaptive.fmu"
-    assert cli_main(["export-fmu", "--scenario", str(scenario), "--gains", "synthesized", "--out", str(out)]) == 0
+    assert (
+        cli_main(
+            ["export-fmu", "--scenario", str(scenario), "--gains", "synthesized", "--out", str(out)]
+        )
+        == 0
+    )
     md = read_model_description(str(out))
     assert float(md.defaultExperiment.stepSize) == 1.0 / 60
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(out)) == []
     info = resources_json(out)
     assert info["controller"]["mode"] == "adaptive" and info["design"]["gains"] == "synthesized"
     assert abs(info["trim"]["vtas_mps"] - 95.0) < 1e-6
 
     sc = load_scenario(scenario, overrides={"controller.gains": "synthesized"})
-    design = load_design(sc)[0]
-    with jsbsim_plant(sc) as plant:
-        trim = trim_airframe(plant, sc)
-    controller = make_controller(design, trim, sc)
+    plan = assemble(sc)
+    with plan.airframe() as plant:
+        trim = plan.trim(plant)
+    controller = plan.build_controller(trim)
     rows = excursion(trim, 60, 300)
-    diff = np.abs(fmu_commands(out, tmp_path / "x", rows, 60) - native_commands(controller, rows)).max()
+    diff = np.abs(
+        fmu_commands(out, tmp_path / "x", rows, 60) - native_commands(controller, rows)
+    ).max()
     print(f"\nadaptive FMU vs native, 300 steps at 60 Hz: max |difference| = {diff:.3g}")
     assert diff == 0.0, "the slave repeats the native arithmetic: bit-identical commands"
 
 
-def test_a_step_of_another_size_is_refused_and_computes_nothing(default_fmu, native_default, tmp_path, capfd):
+def test_a_step_of_another_size_is_refused_and_computes_nothing(
+    default_fmu, native_default, tmp_path, capfd
+):
     controller, trim, _ = native_default
     rows = excursion(trim, 120, 3)
     native = native_commands(controller, rows)
@@ -200,18 +242,26 @@ def test_a_step_of_another_size_is_refused_and_computes_nothing(default_fmu, nat
             # pythonfmu's strongest non-fatal status: fmi2Discard, the last successful time at t.
             assert err.value.status == 2
         # The rounding of t_{k+1} - t_k is not a different step.
-        got = [fmu.step(k / 120, ((k + 1) - k * (1 + 1e-12)) / 120, row) for k, row in enumerate(rows)]
+        got = [
+            fmu.step(k / 120, ((k + 1) - k * (1 + 1e-12)) / 120, row) for k, row in enumerate(rows)
+        ]
     finally:
         fmu.close()
-    assert np.array_equal(np.array(got), native)              # the refused steps left the state alone
+    assert np.array_equal(np.array(got), native)  # the refused steps left the state alone
     assert "steps by 1/120 s" in capfd.readouterr().out
 
 
 def test_the_fmu_runs_without_cosim(default_fmu, tmp_path):
     tree = ast.parse(Path(ism_uio_slave.__file__).read_text(encoding="utf-8"))
-    imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
-                for alias in node.names}
-    imported |= {node.module.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    imported = {
+        alias.name.split(".")[0]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Import)
+        for alias in node.names
+    }
+    imported |= {
+        node.module.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+    }
     assert imported <= {"json", "math", "pathlib", "numpy", "pythonfmu"}, imported
     # Another process, outside the checkout, where importing cosim fails.
     script = (
@@ -221,14 +271,71 @@ def test_the_fmu_runs_without_cosim(default_fmu, tmp_path):
         "refs = {v.name: v.valueReference for v in md.modelVariables}\n"
         f"fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path, {str(tmp_path / 'x')!r}),"
         " modelIdentifier='IsmUio', instanceName='outside')\n"
-        "fmu.instantiate(); fmu.setupExperiment(startTime=0.0); fmu.enterInitializationMode(); fmu.exitInitializationMode()\n"
+        "fmu.instantiate(); fmu.setupExperiment(startTime=0.0); fmu.enterInitializationMode(); "
+        "fmu.exitInitializationMode()\n"
         "fmu.setReal([refs['fpa_ref_rad']], [0.05]); fmu.doStep(0.0, 1 / 120)\n"
-        "print(fmu.getReal([refs['elevator_cmd_rad']])[0]); fmu.terminate(); fmu.freeInstance()\n")
+        "print(fmu.getReal([refs['elevator_cmd_rad']])[0]); fmu.terminate(); fmu.freeInstance()\n"
+    )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert math.isfinite(float(done.stdout.split()[-1]))
+
+
+def test_the_fmu_passes_fmpy_validation(default_fmu):
+    """FMPy's own validator (issue 24, class 8): FMI 2.0 wants every output without a start value
+    in ModelStructure/InitialUnknowns, which pythonfmu leaves out; the export adds it."""
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(default_fmu)) == []
+    md = read_model_description(str(default_fmu), validate=True)
+    outputs = [i + 1 for i, v in enumerate(md.modelVariables) if v.causality == "output"]
+    assert [md.modelVariables.index(u.variable) + 1 for u in md.initialUnknowns] == outputs
+
+
+def test_fmpy_simulate_fmu_flies_it_outside_the_harness(default_fmu, native_default, tmp_path):
+    """FMPy's ``simulate_fmu`` (validation on, its own stepping, no cosim importable) steps the FMU
+    by 1/120 s and reads the native controller's commands, each one step later (FMPy records the
+    outputs after the step they were computed in), to an input's rounding."""
+    controller, trim, _ = native_default
+    rows = excursion(trim, 120, 240)
+    np.save(tmp_path / "rows.npy", rows)
+    script = (
+        "import sys; sys.modules['cosim'] = None\n"
+        "import numpy as np\nfrom fmpy import simulate_fmu\n"
+        f"rows = np.load({str(tmp_path / 'rows.npy')!r})\n"
+        "names = ['q_rad_s', 'vtas_mps', 'theta_rad', 'fpa_ref_rad']\n"
+        "signal = np.zeros(len(rows), dtype=[('time', float)] + [(n, float) for n in names])\n"
+        "signal['time'] = np.arange(len(rows)) / 120\n"
+        "for i, n in enumerate(names): signal[n] = rows[:, i]\n"
+        f"res = simulate_fmu({str(default_fmu)!r}, validate=True, stop_time=(len(rows) - 1) / 120,"
+        " step_size=1 / 120, output_interval=1 / 120, input=signal, fmi_type='CoSimulation',"
+        " output=['elevator_cmd_rad', 'stabilizer_cmd_rad', 'epr_cmd', 'sigma'])\n"
+        f"np.save({str(tmp_path / 'out.npy')!r}, np.array(res.tolist()))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path,
+        env={**env, "TMPDIR": str(tmp_path)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    got = np.load(tmp_path / "out.npy")
+    native = native_commands(controller, rows)
+    assert got.shape == (len(rows), 5)
+    # Not bitwise: FMPy interpolates the input signal at its own step times (measured: 1.1e-16,
+    # one rounding of an input); the harness's stepping is bitwise (the tests above).
+    assert np.abs(got[1:, 1:] - native[:-1]).max() <= 1e-12
 
 
 def test_help_states_the_default_controller():
@@ -249,15 +356,22 @@ def test_bad_out_or_scenario_exits_2_and_writes_nothing(tmp_path, capsys):
     locked.write_text("keep", encoding="utf-8")
     locked.chmod(0o444)
     bad_key = tmp_path / "bad.toml"
-    bad_key.write_text('[scenario]\nname = "b"\nverifies = "b"\nduration_s = 1.0\n[controller]\nrho = -1.0\n',
-                       encoding="utf-8")
+    bad_key.write_text(
+        '[scenario]\nname = "b"\nverifies = "b"\nduration_s = 1.0\n[controller]\nrho = -1.0\n',
+        encoding="utf-8",
+    )
     before = sorted(os.listdir(tmp_path))
     cases = {
         "a folder": ["--out", str(tmp_path / "taken.fmu")],
         "not .fmu": ["--out", str(tmp_path / "controller.zip")],
         "under a file": ["--out", str(tmp_path / "file" / "c.fmu")],
         "read-only": ["--out", str(locked)],
-        "missing scenario": ["--scenario", str(tmp_path / "none.toml"), "--out", str(tmp_path / "c.fmu")],
+        "missing scenario": [
+            "--scenario",
+            str(tmp_path / "none.toml"),
+            "--out",
+            str(tmp_path / "c.fmu"),
+        ],
         "bad scenario key": ["--scenario", str(bad_key), "--out", str(tmp_path / "c.fmu")],
     }
     for what, argv in cases.items():
@@ -281,9 +395,13 @@ def test_exported_fmu_flies_like_native(tmp_path):
     text = source.read_text(encoding="utf-8")
     start = text.index("[controller]\n")
     end = text.index("\n[", start + 1)
-    fmu_table = ('[controller]\nkind = "fmu"\nfmu = "ism_uio.fmu"\nsignals = "absolute"\n'
-                 '[controller.inputs]\n' + "".join(f'{n} = "{n}"\n' for n in INPUTS)
-                 + '[controller.outputs]\n' + "".join(f'{n} = "{n}"\n' for n in OUTPUTS[:3]))
+    fmu_table = (
+        '[controller]\nkind = "fmu"\nfmu = "ism_uio.fmu"\nsignals = "absolute"\n'
+        "[controller.inputs]\n"
+        + "".join(f'{n} = "{n}"\n' for n in INPUTS)
+        + "[controller.outputs]\n"
+        + "".join(f'{n} = "{n}"\n' for n in OUTPUTS[:3])
+    )
     flown_by_fmu = tmp_path / "stab_runaway_fmu.toml"
     flown_by_fmu.write_text(text[:start] + fmu_table + text[end:], encoding="utf-8")
 
@@ -292,12 +410,18 @@ def test_exported_fmu_flies_like_native(tmp_path):
     assert by_fmu.outcome.status == native.outcome.status
     a, b = native.table, by_fmu.table
     assert len(a) == len(b)
-    angles = [c for c in a.columns if c in b.columns and (c.endswith("_rad") or c.endswith("_rad_s"))]
+    angles = [
+        c for c in a.columns if c in b.columns and (c.endswith("_rad") or c.endswith("_rad_s"))
+    ]
     assert any(c.startswith("plant.") for c in angles) and any(c.startswith("cmd.") for c in angles)
-    worst = max(angles, key=lambda c: np.nanmax(np.abs(a[c].to_numpy() - b[c].to_numpy()), initial=0.0))
+    worst = max(
+        angles, key=lambda c: np.nanmax(np.abs(a[c].to_numpy() - b[c].to_numpy()), initial=0.0)
+    )
     diff = float(np.nanmax(np.abs(a[worst].to_numpy() - b[worst].to_numpy()), initial=0.0))
-    print(f"\nstab_runaway flown by the exported FMU vs native: max |difference| over {len(angles)} "
-          f"recorded angles = {diff:.3g} rad ({worst})")
+    print(
+        f"\nstab_runaway flown by the exported FMU vs native: max |difference| over {len(angles)} "
+        f"recorded angles = {diff:.3g} rad ({worst})"
+    )
     for c in angles:
         assert np.array_equal(np.isnan(a[c].to_numpy()), np.isnan(b[c].to_numpy())), c
     assert diff <= 1e-9

@@ -1,8 +1,9 @@
 """The layers hold: the import-linter contracts of pyproject.toml, run by the real ``lint-imports``.
 
 The contracts (``[tool.importlinter]``) say which layer may import which and that jsbsim, cvxpy and
-matplotlib are each imported in one place only. Kept by hand here is only what the linter cannot say:
-that every part of the package is in some layer, and that the contracts do catch a broken import.
+matplotlib are each imported in one place only. Kept by hand here is only what the linter cannot
+say: that every part of the package is in some layer, and that the contracts do catch a broken
+import.
 """
 
 import shutil
@@ -17,13 +18,19 @@ PACKAGE = PROJECT_ROOT / "cosim"
 
 
 def lint_imports(root):
-    """Run ``lint-imports`` on the checkout at ``root`` (its pyproject.toml, its cosim/); no cache is written."""
+    """Run ``lint-imports`` on the checkout at ``root`` (its pyproject.toml, its cosim/); no cache
+    is written."""
     exe = Path(sys.executable).with_name("lint-imports")
     exe = str(exe) if exe.exists() else shutil.which("lint-imports")
     assert exe, "lint-imports is not installed: pip install -e '.[test]'"
-    return subprocess.run([exe, "--no-cache", "--no-logo", str(root / "pyproject.toml")], cwd=root,
-                          env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [exe, "--no-cache", "--no-logo", str(root / "pyproject.toml")],
+        cwd=root,
+        env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_the_import_contracts_are_kept():
@@ -34,11 +41,17 @@ def test_the_import_contracts_are_kept():
 
 def test_every_part_of_the_package_is_in_a_layer():
     # A package left out of the layers contract would be held to no layer at all.
-    config = tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["importlinter"]
+    config = tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"][
+        "importlinter"
+    ]
     layers = next(c for c in config["contracts"] if c["type"] == "layers")["layers"]
     named = {name.strip() for layer in layers for name in layer.split("|")}
-    parts = {f"cosim.{p.stem}" for p in PACKAGE.iterdir()
-             if (p.is_dir() and (p / "__init__.py").exists()) or (p.suffix == ".py" and p.name != "__init__.py")}
+    parts = {
+        f"cosim.{p.stem}"
+        for p in PACKAGE.iterdir()
+        if (p.is_dir() and (p / "__init__.py").exists())
+        or (p.suffix == ".py" and p.name != "__init__.py")
+    }
     assert parts - named == set()
     assert named - parts == set()
 

@@ -6,13 +6,22 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cosim.controllers.ism_uio import Controller
+from cosim.controllers.ism_uio import IsmUioController
 from cosim.infra.errors import PlantFailure
-from cosim.sim.loop import Monitor, fly
 from cosim.plants.linear_plant import LinearPlant
+from cosim.sim.loop import Monitor, fly
 
-TRIM = SimpleNamespace(mass_kg=263000.0, vtas_mps=92.6, altitude_m=600.0, alpha_rad=0.07, theta_rad=0.07,
-                       fpa_rad=0.0, elevator_rad=0.0, stabilizer_rad=0.01, epr=1.2)
+TRIM = SimpleNamespace(
+    mass_kg=263000.0,
+    vtas_mps=92.6,
+    altitude_m=600.0,
+    alpha_rad=0.07,
+    theta_rad=0.07,
+    fpa_rad=0.0,
+    elevator_rad=0.0,
+    stabilizer_rad=0.01,
+    epr=1.2,
+)
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +33,9 @@ def design():
 
 def _climb(duration_s, rate_hz, fpa_deg=3.0, start_s=1.0, tau_s=2.0):
     t = np.arange(round(duration_s * rate_hz) + 1) / rate_hz
-    return np.where(t >= start_s, math.radians(fpa_deg) * (1.0 - np.exp(-(t - start_s) / tau_s)), 0.0)
+    return np.where(
+        t >= start_s, math.radians(fpa_deg) * (1.0 - np.exp(-(t - start_s) / tau_s)), 0.0
+    )
 
 
 def _wide_limits():
@@ -43,7 +54,7 @@ def _plant(design, plant_rate=120, cls=LinearPlant):
 
 def _fly(design, ctrl_rate=120, plant_rate=120, duration_s=10.0, **kw):
     plant = _plant(design, plant_rate)
-    ctrl = Controller.from_design(design, TRIM, ctrl_rate, rho=2.0, delta=0.05)
+    ctrl = IsmUioController.from_design(design, TRIM, ctrl_rate, rho=2.0, delta=0.05)
     return fly(plant, ctrl, _climb(duration_s, ctrl_rate), TRIM, controller_rate_hz=ctrl_rate, **kw)
 
 
@@ -74,8 +85,10 @@ def test_lockstep_twin_of_the_linear_plant_is_exact(design, ctrl_rate):
     flight = _fly(design, ctrl_rate=ctrl_rate, lockstep=_plant(design), duration_s=8.0)
     table = flight.table
     for name, atol in LOCKSTEP_ATOL.items():
-        np.testing.assert_allclose(table[f"linear.{name}"], table[f"plant.{name}"], atol=atol, rtol=0)
-    assert np.ptp(table["plant.fpa_rad"]) > math.radians(1.0)   # it really climbed
+        np.testing.assert_allclose(
+            table[f"linear.{name}"], table[f"plant.{name}"], atol=atol, rtol=0
+        )
+    assert np.ptp(table["plant.fpa_rad"]) > math.radians(1.0)  # it really climbed
 
 
 def test_closed_loop_tracks_and_observer_converges(design):
@@ -87,8 +100,8 @@ def test_closed_loop_tracks_and_observer_converges(design):
     # small fraction of the 3 deg command.
     assert err_deg[table["time_s"] > 30.0].max() < 0.1
     e = table["obs.error_norm"].to_numpy()
-    assert e[0] > 1e-3                                           # x0_obs starts 0.5 deg off (Section 4.1)
-    assert e[-1] < 0.05 * e[0]                                   # A0 is Hurwitz: it has decayed
+    assert e[0] > 1e-3  # x0_obs starts 0.5 deg off (Section 4.1)
+    assert e[-1] < 0.05 * e[0]  # A0 is Hurwitz: it has decayed
     # Sliding from t = 0: sigma stays inside the smoothing layer delta (0.05).
     assert table["ctrl.sigma"].abs().max() < 0.05
 
@@ -106,7 +119,9 @@ def test_faults_sit_between_controller_and_plant(design):
     flight = _fly(design, duration_s=3.0, faults=_AlwaysRunaway())
     table = flight.table
     assert (table["cmd.stabilizer_rad"] == 0.04).all()
-    assert not np.allclose(table["ctrl.stabilizer_rad"], 0.04)  # the controller's own command differs
+    assert not np.allclose(
+        table["ctrl.stabilizer_rad"], 0.04
+    )  # the controller's own command differs
     assert table["fault.active"].all()
     assert table["plant.stabilizer_rad"].iloc[-1] > TRIM.stabilizer_rad + 0.02
 
@@ -120,7 +135,7 @@ def test_monitor_stops_and_keeps_the_data(design):
     assert 1.0 < flight.stop_time_s < 20.0
     assert table["time_s"].iloc[-1] == flight.stop_time_s
     assert np.isfinite(table.drop(columns=["fault.active"]).to_numpy()).all()
-    assert table["plant.alpha_rad"].iloc[-1] > low.alpha_max_rad       # the row that tripped it is kept
+    assert table["plant.alpha_rad"].iloc[-1] > low.alpha_max_rad  # the row that tripped it is kept
     assert (table["plant.alpha_rad"].iloc[:-1] <= low.alpha_max_rad).all()
 
 
@@ -133,7 +148,7 @@ class _FailingPlant(LinearPlant):
 
 def test_plant_failure_ends_the_run_as_failed(design):
     plant = _plant(design, cls=_FailingPlant)
-    ctrl = Controller.from_design(design, TRIM, 60)
+    ctrl = IsmUioController.from_design(design, TRIM, 60)
     flight = fly(plant, ctrl, _climb(5.0, 60), TRIM, controller_rate_hz=60)
     assert flight.status == "failed"
     assert "integrator blew up" in flight.reason
@@ -146,7 +161,7 @@ def test_other_errors_are_bugs_and_propagate(design):
             raise ZeroDivisionError("bug")
 
     plant = _plant(design, cls=_Broken)
-    ctrl = Controller.from_design(design, TRIM, 60)
+    ctrl = IsmUioController.from_design(design, TRIM, 60)
     with pytest.raises(ZeroDivisionError):
         fly(plant, ctrl, _climb(1.0, 60), TRIM, controller_rate_hz=60)
 
@@ -161,19 +176,23 @@ def test_noise_is_seeded(design):
     # The measurements the controller saw are recorded: plant value + noise of the stated size.
     resid = a["meas.vtas_mps"] - a["plant.vtas_mps"]
     assert np.array_equal(c["meas.vtas_mps"], c["plant.vtas_mps"])
-    # 241 samples of N(0, 0.1): the sample std lies within +-20 % of 0.1 with overwhelming probability.
+    # 241 samples of N(0, 0.1): the sample std lies within +-20 % of 0.1 with overwhelming
+    # probability.
     assert 0.08 < resid.std() < 0.12
 
 
-@pytest.mark.parametrize("spec", [
-    dict(kind="loss_of_effectiveness", surface="stabilizer", start_s=1.0, effectiveness=0.5),
-    dict(kind="airframe_damage", start_s=1.0, damage_fraction=0.1),
-])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        dict(kind="loss_of_effectiveness", surface="stabilizer", start_s=1.0, effectiveness=0.5),
+        dict(kind="airframe_damage", start_s=1.0, damage_fraction=0.1),
+    ],
+)
 def test_aerodynamic_faults_reach_the_lockstep_model(design, spec):
     """Effectiveness and damage change the aerodynamics, which positions do not carry: the lock-step
     model gets them too, so driven by a linear plant with the same fault it stays exact."""
-    from cosim.sim.faults import FaultHooks
     from cosim.config.scenario import FaultSpec
+    from cosim.sim.faults import FaultHooks
 
     faults = FaultHooks([FaultSpec(**spec)])
     plant = _plant(design)
@@ -186,21 +205,35 @@ def test_aerodynamic_faults_reach_the_lockstep_model(design, spec):
 
 @pytest.mark.parametrize("mode", ["fixed", "adaptive"])
 def test_loop_commands_equal_the_plain_controller_step(design, mode):
-    """The loop's allocation-free path (Controller.stepper on the flight's context) gives
-    the numbers of the plain ``Controller.step`` recursion on the recorded inputs, with noise, two
-    plant frames per tick, and a fault overriding a command (which must not disturb the state)."""
-    from cosim.sim.faults import FaultHooks
+    """The loop's allocation-free path (IsmUioController.stepper on the flight's context) gives
+    the numbers of the plain ``IsmUioController.step`` recursion on the recorded inputs, with noise,
+    two plant frames per tick, and a fault overriding a command (which must not disturb the
+    state)."""
     from cosim.config.scenario import FaultSpec
+    from cosim.sim.faults import FaultHooks
 
     ctrl_rate, plant_rate = 60, 120
     noise = SimpleNamespace(enabled=True, seed=11, q_rad_s=1e-4, vtas_mps=0.05, theta_rad=1e-4)
-    ctrl = Controller.from_design(design, TRIM, ctrl_rate, rho=None if mode == "adaptive" else 2.0,
-                                  delta=0.05, mode=mode)
-    faults = FaultHooks([FaultSpec(kind="runaway", surface="stabilizer", start_s=0.5, rate_deg_s=1.0,
-                                   target_deg=3.0)])
+    ctrl = IsmUioController.from_design(
+        design, TRIM, ctrl_rate, rho=None if mode == "adaptive" else 2.0, delta=0.05, mode=mode
+    )
+    faults = FaultHooks(
+        [
+            FaultSpec(
+                kind="runaway", surface="stabilizer", start_s=0.5, rate_deg_s=1.0, target_deg=3.0
+            )
+        ]
+    )
     reference = _climb(3.0, ctrl_rate)
-    flight = fly(_plant(design, plant_rate), ctrl, reference, TRIM, controller_rate_hz=ctrl_rate,
-                 faults=faults, noise=noise)
+    flight = fly(
+        _plant(design, plant_rate),
+        ctrl,
+        reference,
+        TRIM,
+        controller_rate_hz=ctrl_rate,
+        faults=faults,
+        noise=noise,
+    )
     table = flight.table
     # Whatever the monitor decides, the runaway (from 0.5 s) has acted for a while.
     assert flight.stop_time_s > 1.0
@@ -208,8 +241,15 @@ def test_loop_commands_equal_the_plain_controller_step(design, mode):
     # The noise on the recorded measurements is the seeded sequence, one draw of 3 per tick.
     draws = np.random.default_rng(11).standard_normal((len(table), 3)) * [1e-4, 0.05, 1e-4]
     plant_y = table[["plant.q_rad_s", "plant.vtas_mps", "plant.theta_rad"]].to_numpy()
-    np.testing.assert_allclose(meas - plant_y, draws, atol=1e-12, rtol=0)   # O(100) m/s minus itself
-    cols = ["ctrl.elevator_rad", "ctrl.stabilizer_rad", "ctrl.epr", "ctrl.sigma", "ctrl.x_r", "ctrl.rho"]
+    np.testing.assert_allclose(meas - plant_y, draws, atol=1e-12, rtol=0)  # O(100) m/s minus itself
+    cols = [
+        "ctrl.elevator_rad",
+        "ctrl.stabilizer_rad",
+        "ctrl.epr",
+        "ctrl.sigma",
+        "ctrl.x_r",
+        "ctrl.rho",
+    ]
     recorded = table[cols].to_numpy()
     plain = np.empty_like(recorded)
     x = ctrl.initial_state(meas[0])
@@ -219,9 +259,11 @@ def test_loop_commands_equal_the_plain_controller_step(design, mode):
         x = x_next
     # The same operations on the same inputs in the same order: equal to the last bit.
     assert np.array_equal(recorded, plain)
-    assert np.abs(table["cmd.stabilizer_rad"] - table["ctrl.stabilizer_rad"]).max() > math.radians(0.5)
+    assert np.abs(table["cmd.stabilizer_rad"] - table["ctrl.stabilizer_rad"]).max() > math.radians(
+        0.5
+    )
     if mode == "adaptive":
-        assert np.ptp(table["ctrl.rho"]) > 0.0            # the adaptive gain really moved
+        assert np.ptp(table["ctrl.rho"]) > 0.0  # the adaptive gain really moved
 
 
 class _AskedEveryTick(Monitor):
@@ -233,6 +275,7 @@ class _AskedEveryTick(Monitor):
         def check(outputs, commands):
             self.calls.append(1)
             return stock(outputs, commands)
+
         return check
 
 
@@ -240,7 +283,11 @@ class _AskedEveryTick(Monitor):
 def test_the_loop_asks_the_monitors_compiled_check_every_tick(design, alpha_max_deg):
     """A monitor's own compile() is what the loop asks, once per tick; wrapping the stock check
     changes nothing in where a flight stops, its words, or the table."""
-    kw = {} if alpha_max_deg is None else {"alpha_max_rad": TRIM.alpha_rad + math.radians(alpha_max_deg)}
+    kw = (
+        {}
+        if alpha_max_deg is None
+        else {"alpha_max_rad": TRIM.alpha_rad + math.radians(alpha_max_deg)}
+    )
     asked = _AskedEveryTick(**kw)
     object.__setattr__(asked, "calls", [])
     a = _fly(design, duration_s=20.0, monitor=Monitor(**kw))
@@ -258,13 +305,24 @@ def test_monitor_check_is_its_envelope():
     on values at, just inside and just outside every limit, and on non-finite ones."""
     mon = Monitor()
     at_trim = [0.0, 92.6, 0.07, 0.07, 0.0, 600.0, 0.0, 0.01, 1.2]
-    idx = {name: i for i, name in enumerate(("q", "vtas", "alpha", "theta", "fpa", "alt", "el", "st", "epr"))}
-    cases = [("alpha", mon.alpha_max_rad, "stall"), ("alpha", mon.alpha_min_rad, "below"),
-             ("alt", mon.altitude_min_m, "floor"), ("vtas", mon.vtas_max_mps, "overspeed"),
-             ("vtas", mon.vtas_min_mps, "airspeed")]
+    idx = {
+        name: i
+        for i, name in enumerate(("q", "vtas", "alpha", "theta", "fpa", "alt", "el", "st", "epr"))
+    }
+    cases = [
+        ("alpha", mon.alpha_max_rad, "stall"),
+        ("alpha", mon.alpha_min_rad, "below"),
+        ("alt", mon.altitude_min_m, "floor"),
+        ("vtas", mon.vtas_max_mps, "overspeed"),
+        ("vtas", mon.vtas_min_mps, "airspeed"),
+    ]
     for name, limit, word in cases:
         outward = 1.0 if word in ("stall", "overspeed") else -1.0
-        for value, stops in ((limit, False), (limit - outward * 1e-9, False), (limit + outward * 1e-6, True)):
+        for value, stops in (
+            (limit, False),
+            (limit - outward * 1e-9, False),
+            (limit + outward * 1e-6, True),
+        ):
             vals = list(at_trim)
             vals[idx[name]] = value
             why = mon.check(vals, [0.0, 0.01, 1.2])
@@ -275,7 +333,10 @@ def test_monitor_check_is_its_envelope():
         assert mon.check(at_trim, [0.0, bad, 1.2]) == "non-finite plant output or command"
         vals = list(at_trim)
         vals[idx["q"]] = bad
-        assert mon.check(np.array(vals), np.array([0.0, 0.01, 1.2])) == "non-finite plant output or command"
+        assert (
+            mon.check(np.array(vals), np.array([0.0, 0.01, 1.2]))
+            == "non-finite plant output or command"
+        )
     assert mon.check(at_trim, [0.0, 0.01, 1.2]) is None
 
 
@@ -284,13 +345,15 @@ def test_non_finite_output_stops_the_run(design):
         def outputs(self, out=None):
             out = super().outputs(out)
             if self.time_s >= 1.0:
-                out[0] = math.nan                     # q: not one of the range-checked outputs
+                out[0] = math.nan  # q: not one of the range-checked outputs
             return out
 
     plant = _plant(design, cls=_NaNPlant)
-    ctrl = Controller.from_design(design, TRIM, 60, rho=2.0, delta=0.05)
+    ctrl = IsmUioController.from_design(design, TRIM, 60, rho=2.0, delta=0.05)
     flight = fly(plant, ctrl, _climb(3.0, 60), TRIM, controller_rate_hz=60)
-    assert flight.status == "diverged" and flight.reason.startswith("non-finite plant output or command")
+    assert flight.status == "diverged" and flight.reason.startswith(
+        "non-finite plant output or command"
+    )
     assert flight.stop_time_s == pytest.approx(1.0)
 
 
@@ -305,8 +368,8 @@ def test_recorder_staging_row_and_internal_columns():
     buf, row = rec.staging_row(lead=2)
     assert buf.shape == (2 + 4,) and np.shares_memory(buf, row) and np.isnan(buf).all()
     for j in range(2):
-        buf[:2] = -1.0                                 # the lead is not recorded
-        buf[2 + a.start:2 + a.stop] = [j, 10 * j]
+        buf[:2] = -1.0  # the lead is not recorded
+        buf[2 + a.start : 2 + a.stop] = [j, 10 * j]
         buf[2 + scratch.start] = 99.0
         buf[2 + flag.start] = j == 1
         data[j] = row

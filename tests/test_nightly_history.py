@@ -3,14 +3,27 @@
 import subprocess
 import sys
 
+import pytest
+
 from cosim.nightly.history import History, numeric_metrics
+
+# Not in `make test-fast` (issue 22): real nights.
+pytestmark = pytest.mark.slow
 
 
 def _night(history, values, state="complete"):
     night = history.begin_night("rev", {"numpy": "1"}, baseline=None)
     for name, value in values.items():
-        history.add_result(night, name, f"hash-{name}", "pass", "ok", [], {"fpa_max_error_deg": value,
-                                                                           "thresholds": {"x": 1}}, None)
+        history.add_result(
+            night,
+            name,
+            f"hash-{name}",
+            "pass",
+            "ok",
+            [],
+            {"fpa_max_error_deg": value, "thresholds": {"x": 1}},
+            None,
+        )
     if state is not None:
         history.finish_night(night, state)
     return night
@@ -34,16 +47,18 @@ def test_partial_and_abandoned_nights_are_excluded_from_trends(tmp_path):
         assert {r["night_id"] for r in h.trends()} == {first, last}
         assert h.previous_complete_night(last)["id"] == first
     # A night whose process was killed never closes: the next opener marks it partial.
-    code = ("from cosim.nightly.history import History\n"
-            f"h = History({str(path)!r})\n"
-            "n = h.begin_night('rev', {})\n"
-            "h.add_result(n, 'a', 'x', 'pass', 'ok', [], {'fpa_max_error_deg': 5.0}, None)\n"
-            "import os; os._exit(0)\n")   # dies without finish_night, like a kill
+    code = (
+        "from cosim.nightly.history import History\n"
+        f"h = History({str(path)!r})\n"
+        "n = h.begin_night('rev', {})\n"
+        "h.add_result(n, 'a', 'x', 'pass', 'ok', [], {'fpa_max_error_deg': 5.0}, None)\n"
+        "import os; os._exit(0)\n"
+    )  # dies without finish_night, like a kill
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
     with History(path) as h:
         killed = h.nights()[-1]
         assert killed["state"] == "running"
-        _night(h, {"a": 0.2})                      # the next night opens the history
+        _night(h, {"a": 0.2})  # the next night opens the history
         assert h.night(killed["id"])["state"] == "partial"
         assert 5.0 not in [r["value"] for r in h.trends()]
         assert partial not in {r["night_id"] for r in h.trends()}
@@ -57,5 +72,7 @@ def test_baseline_acceptance_is_recorded_with_when_and_why(tmp_path):
 
 
 def test_flatten_keeps_numbers_and_names_nested_ones():
-    flat = numeric_metrics({"a": 1, "b": {"c": 2.5, "d": "text"}, "e": True, "thresholds": {"a": 1}, "f": None})
+    flat = numeric_metrics(
+        {"a": 1, "b": {"c": 2.5, "d": "text"}, "e": True, "thresholds": {"a": 1}, "f": None}
+    )
     assert flat == {"a": 1.0, "b.c": 2.5}

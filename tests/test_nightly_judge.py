@@ -3,21 +3,26 @@
 import numpy as np
 import pandas as pd
 
-from cosim.nightly.judge import PASSING, compare_golden, compare_metrics, judge
 from cosim.infra.units import RAD_PER_DEG
+from cosim.nightly.judge import PASSING, compare_golden, compare_metrics, judge
 
 RATE_HZ = 120
 
 
 def _table(n=600, fpa_offset_rad=0.0, rate_hz=RATE_HZ, start=0):
-    t = np.arange(start, start + n) / rate_hz          # time from an integer counter, as the loop makes it
+    t = np.arange(start, start + n) / rate_hz  # time from an integer counter, as the loop makes it
     fpa = 0.05 * np.sin(0.5 * t) + fpa_offset_rad
-    return pd.DataFrame({"time_s": t, "plant.fpa_rad": fpa, "plant.vtas_mps": 92.6 + 0.1 * np.cos(t)})
+    return pd.DataFrame(
+        {"time_s": t, "plant.fpa_rad": fpa, "plant.vtas_mps": 92.6 + 0.1 * np.cos(t)}
+    )
 
 
 def _baseline(table, **metrics):
-    return {"scenario_hash": "h1", "metrics": metrics or {"fpa_max_error_deg": 0.2},
-            "tubes": {"plant.fpa_rad": 0.02 * RAD_PER_DEG, "plant.vtas_mps": 0.05}}
+    return {
+        "scenario_hash": "h1",
+        "metrics": metrics or {"fpa_max_error_deg": 0.2},
+        "tubes": {"plant.fpa_rad": 0.02 * RAD_PER_DEG, "plant.vtas_mps": 0.05},
+    }
 
 
 def test_thresholds_pass_and_a_broken_one_fails_with_its_reason():
@@ -30,7 +35,10 @@ def test_thresholds_pass_and_a_broken_one_fails_with_its_reason():
 
 def test_missing_or_nan_metric_fails_its_threshold():
     assert judge("s", "ok", "", {}, {"fpa_max_error_deg": 0.5}).status == "fail"
-    assert judge("s", "ok", "", {"fpa_max_error_deg": float("nan")}, {"fpa_max_error_deg": 0.5}).status == "fail"
+    assert (
+        judge("s", "ok", "", {"fpa_max_error_deg": float("nan")}, {"fpa_max_error_deg": 0.5}).status
+        == "fail"
+    )
 
 
 def test_a_run_that_did_not_finish_fails_even_without_thresholds():
@@ -41,7 +49,9 @@ def test_a_run_that_did_not_finish_fails_even_without_thresholds():
 def test_expected_failure_passes_the_night_and_an_unexpected_pass_is_fixed():
     xfail = judge("s", "diverged", "lost control", {}, {}, expect="fail")
     assert xfail.status == "xfail" and xfail.passed and not xfail.reasons
-    fixed = judge("s", "ok", "", {"fpa_max_error_deg": 0.2}, {"fpa_max_error_deg": 0.5}, expect="fail")
+    fixed = judge(
+        "s", "ok", "", {"fpa_max_error_deg": 0.2}, {"fpa_max_error_deg": 0.5}, expect="fail"
+    )
     assert fixed.status == "fixed?" and "fixed" in fixed.notes[0]
     assert "fixed?" in PASSING  # reported, but not a failure of the night
 
@@ -71,9 +81,18 @@ def test_golden_series_inside_tube_passes_and_outside_regresses_at_the_right_tim
     assert same["grid_ok"] and all(c["passed"] for c in same["columns"])
     drifted = _table()
     step_row = 300
-    drifted.loc[step_row:, "plant.fpa_rad"] += 0.1 * RAD_PER_DEG   # five times the 0.02 deg tube
-    v = judge("s", "ok", "", {"fpa_max_error_deg": 0.2}, {}, scenario_hash="h1",
-              baseline=_baseline(golden, fpa_max_error_deg=0.2), table=drifted, golden=golden)
+    drifted.loc[step_row:, "plant.fpa_rad"] += 0.1 * RAD_PER_DEG  # five times the 0.02 deg tube
+    v = judge(
+        "s",
+        "ok",
+        "",
+        {"fpa_max_error_deg": 0.2},
+        {},
+        scenario_hash="h1",
+        baseline=_baseline(golden, fpa_max_error_deg=0.2),
+        table=drifted,
+        golden=golden,
+    )
     assert v.status == "regressed"
     fpa = [c for c in v.golden["columns"] if c["column"] == "plant.fpa_rad"][0]
     assert fpa["first_exit_time_s"] == drifted["time_s"].iloc[step_row]
@@ -83,8 +102,17 @@ def test_golden_series_inside_tube_passes_and_outside_regresses_at_the_right_tim
 def test_changed_time_grid_is_a_failure_not_a_pass():
     golden = _table(n=600)
     for other in (_table(n=599), _table(n=1200, rate_hz=240), _table(n=600, start=1)):
-        v = judge("s", "ok", "", {"fpa_max_error_deg": 0.2}, {}, scenario_hash="h1",
-                  baseline=_baseline(golden, fpa_max_error_deg=0.2), table=other, golden=golden)
+        v = judge(
+            "s",
+            "ok",
+            "",
+            {"fpa_max_error_deg": 0.2},
+            {},
+            scenario_hash="h1",
+            baseline=_baseline(golden, fpa_max_error_deg=0.2),
+            table=other,
+            golden=golden,
+        )
         assert v.status == "fail" and not v.passed
         assert "time grid changed" in v.reasons[0]
 
@@ -103,20 +131,38 @@ def test_either_way_metrics_regress_on_any_change():
 
 
 def test_the_runs_own_verdict_is_the_nights_default_limits_included():
-    # metrics.json as cosim.analysis.metrics writes it: the scenario's thresholds met, a default limit failed.
-    metrics = {"status": "ok", "passed": False, "fpa_max_error_deg": 0.2, "elevator_osc_growth": 0.08,
-               "thresholds": {"fpa_max_error_deg": {"limit": 0.5, "value": 0.2, "pass": True, "source": "scenario"},
-                              "elevator_osc_growth": {"limit": 0.05, "value": 0.08, "pass": False,
-                                                      "source": "default"}},
-               "failure_reasons": ["elevator oscillates +-6.4 deg at 0.48 Hz, growing 8 % a cycle: above the "
-                                   "5 % a cycle growth limit (default)"]}
+    # metrics.json as cosim.analysis.metrics writes it: the scenario's thresholds met, a default
+    # limit failed.
+    metrics = {
+        "status": "ok",
+        "passed": False,
+        "fpa_max_error_deg": 0.2,
+        "elevator_osc_growth": 0.08,
+        "thresholds": {
+            "fpa_max_error_deg": {"limit": 0.5, "value": 0.2, "pass": True, "source": "scenario"},
+            "elevator_osc_growth": {
+                "limit": 0.05,
+                "value": 0.08,
+                "pass": False,
+                "source": "default",
+            },
+        },
+        "failure_reasons": [
+            "elevator oscillates +-6.4 deg at 0.48 Hz, growing 8 % a cycle: above the "
+            "5 % a cycle growth limit (default)"
+        ],
+    }
     v = judge("s", "ok", "", metrics, {"fpa_max_error_deg": 0.5})
     assert v.status == "fail" and v.reasons == metrics["failure_reasons"]
-    assert {c["metric"]: c["source"] for c in v.thresholds} == {"fpa_max_error_deg": "scenario",
-                                                                "elevator_osc_growth": "default"}
+    assert {c["metric"]: c["source"] for c in v.thresholds} == {
+        "fpa_max_error_deg": "scenario",
+        "elevator_osc_growth": "default",
+    }
     # A known limit failing for the default is an expected failure, not news.
     assert judge("s", "ok", "", metrics, {}, expect="fail").status == "xfail"
     # The run status is said once, not twice, when the run's reasons repeat it.
-    lost = dict(metrics, failure_reasons=["run diverged: stall at 44 s"] + metrics["failure_reasons"])
+    lost = dict(
+        metrics, failure_reasons=["run diverged: stall at 44 s"] + metrics["failure_reasons"]
+    )
     v = judge("s", "diverged", "stall at 44 s", lost, {})
     assert v.reasons[0] == "run diverged: stall at 44 s" and len(v.reasons) == 2

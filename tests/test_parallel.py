@@ -1,4 +1,5 @@
-"""cosim.infra.parallel: every task yields one outcome; a raising task or a dying worker is a failure, not a crash.
+"""cosim.infra.parallel: every task yields one outcome; a raising task or a dying worker is a
+failure, not a crash.
 
 Budget: ~10 s (worker processes are spawned, which costs about a second each on this machine).
 """
@@ -9,7 +10,8 @@ import time
 
 import pytest
 
-from cosim.infra.parallel import TaskOutcome, WorkerPool, map_tasks
+from cosim.infra.executors import map_tasks
+from cosim.infra.parallel import TaskOutcome, WorkerPool
 
 
 def square(x):
@@ -39,13 +41,15 @@ def test_all_tasks_yield_one_outcome_each():
 
 
 def test_a_pool_started_before_its_tasks_runs_them_once_on_its_own_workers():
-    pool = WorkerPool(2)               # the workers start now; the tasks are made afterwards
+    pool = WorkerPool(2)  # the workers start now; the tasks are made afterwards
     tasks = [("ok", v) for v in range(5)]
     outcomes = list(pool.map(misbehave, tasks))
     assert sorted(o.value[0] for o in outcomes) == [v * v for v in range(5)]
-    assert len({o.value[1] for o in outcomes}) <= 2 and os.getpid() not in {o.value[1] for o in outcomes}
+    assert len({o.value[1] for o in outcomes}) <= 2 and os.getpid() not in {
+        o.value[1] for o in outcomes
+    }
     with pytest.raises(RuntimeError, match="closed"):
-        list(pool.map(misbehave, tasks))     # a pool maps once: its workers have exited
+        list(pool.map(misbehave, tasks))  # a pool maps once: its workers have exited
 
 
 def test_raise_and_worker_death_are_recorded_and_the_rest_goes_on():
@@ -63,7 +67,8 @@ def test_raise_and_worker_death_are_recorded_and_the_rest_goes_on():
         else:
             assert not o.ok and o.lost_worker
             assert "worker lost" in o.error and o.worker in o.error
-    # The dead workers were replaced: the tasks after them ran in processes other than the dead ones.
+    # The dead workers were replaced: the tasks after them ran in processes other than the dead
+    # ones.
     dead = {outcomes[2].worker, outcomes[4].worker}
     assert all(outcomes[i].worker not in dead for i in (5, 6))
 
@@ -90,8 +95,8 @@ def test_closing_early_stops_the_workers():
     first = next(stream)
     pid = first.value[1]
     stream.close()
-    # The worker is SIGKILLed at once and reaped by its executor's thread shortly after; poll for that
-    # (up to 10 s, generous for a loaded machine) instead of asserting a time.
+    # The worker is SIGKILLed at once and reaped by its executor's thread shortly after; poll for
+    # that (up to 10 s, generous for a loaded machine) instead of asserting a time.
     for _ in range(200):
         try:
             os.kill(pid, 0)

@@ -15,13 +15,16 @@ import tomllib
 
 import numpy as np
 import pytest
+from shortened import copy_shortened
 
 from cosim import PROJECT_ROOT
 from cosim.config import scenario as scenario_module
-from cosim.config.scenario import NOISE_BIASES, NOISE_SIGNALS, load_scenario
+from cosim.config.scenario import MEASURED_SIGNALS, NOISE_BIASES, load_scenario
 from cosim.infra.errors import ScenarioError
 from cosim.infra.provenance import hash_file
-from shortened import copy_shortened
+
+# Not in `make test-fast` (issue 22): cosim run processes and shipped scenarios.
+pytestmark = pytest.mark.slow
 
 SCENARIOS = PROJECT_ROOT / "scenarios"
 REALISTIC = PROJECT_ROOT / "profiles" / "b747_realistic.toml"
@@ -33,7 +36,9 @@ HASHES_BEFORE_PROFILES = {
     "elev_jam_slow_stab.toml": "4a8d46a345c4f799c6c9b849d67c01eddccf25442f04ed313e05d912772245c2",
     "loe.toml": "d5835356cf93163dc412d2916edef97df2b66cdf46be6290f077187734c89dbf",
     "long_climb.toml": "6b87c8879bc34e8009c6c15bf93c243dcd28044fce0ae84bf95eb4d359042e1e",
-    "long_climb_slow_engine.toml": "fef8976c73e6d1dd2ec1f31382d0799f763140fb4718ceb7b37c5e99417cb494",
+    "long_climb_slow_engine.toml": (
+        "fef8976c73e6d1dd2ec1f31382d0799f763140fb4718ceb7b37c5e99417cb494"
+    ),
     "lqr_elev_jam.toml": "0b932482440cac8b3d8624faf9235f590bbae3c056a919a9aaf22bcebaf1a16b",
     "lqr_nominal.toml": "07b5781e5745b6677e6a94623a3b98573f6dffef80a76d5a47c1bbb3788207b7",
     "lqr_stab_runaway.toml": "3c16b3dc06967927b0de04f5bfa1cd0d7aad7c07b3717d4d85a40c147f2a25cf",
@@ -42,6 +47,10 @@ HASHES_BEFORE_PROFILES = {
     "stab_runaway.toml": "dc68946015a35f778236853ab52154041e85f6aa1f54f096b7f3cc5039109855",
     "stab_runaway_long.toml": "b9951855155191a84b7d833719e31689e33459273b146ca3cd87a95071817a77",
     "stab_runaway_rho0.toml": "90f2267c41a25cb90dd9de97a6d07710c8d9404b49afab9078ffebe87fd3e330",
+    # issue 20: the paper's autothrottle on the realistic profile's engine (new, not a paper case)
+    "slow_engine_paper_autothrottle.toml": (
+        "bc0c43273f3d238530d1736b1a2ab0010a03db846370fe8f74c65e97aa025a4f"
+    ),
 }
 
 PROFILE = """[profile]
@@ -122,10 +131,15 @@ def test_the_hash_covers_the_merged_values_not_where_they_came_from(tmp_path, pr
     via_profile = load_scenario(_scenario(tmp_path))
     inline = tomllib.loads(PROFILE)
     del inline["profile"]
-    extra = "\n[engine]\nlag_s = 1.5\n[noise]\nseed = 5\nvtas_mps = 0.03\nbias_vtas_mps = 0.04\n" \
-            "[turbulence]\nkind = \"milspec\"\nseverity = 3\nseed = 2\n"
-    text = _scenario(tmp_path, profile=None, extra=extra).read_text().replace(
-        "rate_limit_deg_s = 15.0\n", "rate_limit_deg_s = 15.0\nlag_s = 0.2\n", 1)
+    extra = (
+        "\n[engine]\nlag_s = 1.5\n[noise]\nseed = 5\nvtas_mps = 0.03\nbias_vtas_mps = 0.04\n"
+        '[turbulence]\nkind = "milspec"\nseverity = 3\nseed = 2\n'
+    )
+    text = (
+        _scenario(tmp_path, profile=None, extra=extra)
+        .read_text()
+        .replace("rate_limit_deg_s = 15.0\n", "rate_limit_deg_s = 15.0\nlag_s = 0.2\n", 1)
+    )
     (tmp_path / "inline.toml").write_text(text)
     written_out = load_scenario(tmp_path / "inline.toml")
     assert written_out.profile is None and via_profile.profile is not None
@@ -157,11 +171,16 @@ def test_a_realistic_scenario_flies_the_profiles_values():
     profile = tomllib.loads(REALISTIC.read_text(encoding="utf-8"))
     for path in sorted((SCENARIOS / "realistic").glob("*.toml")):
         s = load_scenario(path)
-        assert s.profile.name == "b747_realistic" and s.profile.path == "profiles/b747_realistic.toml"
+        assert (
+            s.profile.name == "b747_realistic" and s.profile.path == "profiles/b747_realistic.toml"
+        )
         assert s.profile.sha256 == hash_file(REALISTIC)
         for surface in ("elevator", "stabilizer"):
-            assert s.actuator_overrides()[surface] == profile["actuators"][surface], (path.name, surface)
-        assert s.actuator_overrides()["stabilizer"]["rate_limit_deg_s"] == 0.25      # MM 22-22-00
+            assert s.actuator_overrides()[surface] == profile["actuators"][surface], (
+                path.name,
+                surface,
+            )
+        assert s.actuator_overrides()["stabilizer"]["rate_limit_deg_s"] == 0.25  # MM 22-22-00
         assert s.engine_lag_s == profile["engine"]["lag_s"]
         assert s.turbulence.as_plant_dict() == profile["turbulence"]
         assert {k: getattr(s.noise, k) for k in profile["noise"]} == profile["noise"]
@@ -174,22 +193,31 @@ def test_the_realistic_cases_mirror_the_paper_cases():
         case = path.stem.removeprefix("lqr_")
         realistic, paper = load_scenario(path), load_scenario(SCENARIOS / f"{case}.toml")
         assert realistic.reference == paper.reference, path.name
-        assert [(f.kind, f.surface, f.start_s, f.rate_deg_s, f.position_deg, f.effectiveness, f.stop)
-                for f in realistic.faults] == [(f.kind, f.surface, f.start_s, f.rate_deg_s, f.position_deg,
-                                                f.effectiveness, f.stop) for f in paper.faults], path.name
+        assert [
+            (f.kind, f.surface, f.start_s, f.rate_deg_s, f.position_deg, f.effectiveness, f.stop)
+            for f in realistic.faults
+        ] == [
+            (f.kind, f.surface, f.start_s, f.rate_deg_s, f.position_deg, f.effectiveness, f.stop)
+            for f in paper.faults
+        ], path.name
         assert realistic.thresholds == paper.thresholds, path.name
-        assert realistic.controller.kind == ("statespace" if path.stem.startswith("lqr_") else "ism_uio")
+        assert realistic.controller.kind == (
+            "statespace" if path.stem.startswith("lqr_") else "ism_uio"
+        )
 
 
 # ----------------------------------------------------------------------------------------------
 # Bad profiles: one line naming the file and the key
 
 
-@pytest.mark.parametrize("value, reason", [
-    ('"no_such_profile"', "no profile"),
-    ('"../escape"', "plain name"),
-    ("3", "plain name"),
-])
+@pytest.mark.parametrize(
+    "value, reason",
+    [
+        ('"no_such_profile"', "no profile"),
+        ('"../escape"', "plain name"),
+        ("3", "plain name"),
+    ],
+)
 def test_an_unknown_or_unnameable_profile_names_the_scenario_key(tmp_path, profiles, value, reason):
     profiles("test", PROFILE)
     text = _scenario(tmp_path).read_text().replace('profile = "test"', f"profile = {value}")
@@ -197,22 +225,39 @@ def test_an_unknown_or_unnameable_profile_names_the_scenario_key(tmp_path, profi
     with pytest.raises(ScenarioError) as info:
         load_scenario(tmp_path / "x.toml")
     err = info.value
-    assert (err.source, err.key) == (str(tmp_path / "x.toml"), "scenario.profile") and reason in err.reason
+    assert (err.source, err.key) == (
+        str(tmp_path / "x.toml"),
+        "scenario.profile",
+    ) and reason in err.reason
     assert "\n" not in str(err)
     if reason == "no profile":
         assert "known: test" in err.reason
 
 
-@pytest.mark.parametrize("text, key, reason", [
-    ("[profile\n", "", "not valid TOML"),
-    (PROFILE.replace("[profile]\ndescription = \"a test profile\"\n", ""), "profile", "missing"),
-    (PROFILE + "\n[[faults]]\nkind = \"jam\"\nsurface = \"elevator\"\nstart_s = 1.0\n", "faults",
-     "not a table a profile holds"),
-    (PROFILE.replace("vtas_mps = 0.03", "vtas_mps = 11.0"), "noise.vtas_mps", "failed sensor"),
-    (PROFILE.replace("bias_vtas_mps = 0.04", "bias_vtas_mps = -12.0"), "noise.bias_vtas_mps", "25.1323"),
-    (PROFILE.replace("[actuators.stabilizer]", "[actuators.rudder]"), "actuators.rudder", "unknown surface"),
-    (PROFILE.replace("seed = 2\n", ""), "turbulence.seed", "missing"),
-])
+@pytest.mark.parametrize(
+    "text, key, reason",
+    [
+        ("[profile\n", "", "not valid TOML"),
+        (PROFILE.replace('[profile]\ndescription = "a test profile"\n', ""), "profile", "missing"),
+        (
+            PROFILE + '\n[[faults]]\nkind = "jam"\nsurface = "elevator"\nstart_s = 1.0\n',
+            "faults",
+            "not a table a profile holds",
+        ),
+        (PROFILE.replace("vtas_mps = 0.03", "vtas_mps = 11.0"), "noise.vtas_mps", "failed sensor"),
+        (
+            PROFILE.replace("bias_vtas_mps = 0.04", "bias_vtas_mps = -12.0"),
+            "noise.bias_vtas_mps",
+            "25.1323",
+        ),
+        (
+            PROFILE.replace("[actuators.stabilizer]", "[actuators.rudder]"),
+            "actuators.rudder",
+            "unknown surface",
+        ),
+        (PROFILE.replace("seed = 2\n", ""), "turbulence.seed", "missing"),
+    ],
+)
 def test_a_bad_profile_file_names_the_profile_and_its_key(tmp_path, profiles, text, key, reason):
     path = profiles("test", text)
     with pytest.raises(ScenarioError) as info:
@@ -223,25 +268,38 @@ def test_a_bad_profile_file_names_the_profile_and_its_key(tmp_path, profiles, te
 
 
 def test_a_profile_value_refused_once_merged_names_the_profile(tmp_path, profiles):
-    """A lag valid alone but below half the scenario's plant period is found after the merge; it is the
+    """A lag valid alone but below half the scenario's plant period is found after the merge; it is
+    the
     profile's value, so the profile's file is named."""
     path = profiles("test", PROFILE.replace("lag_s = 0.2", "lag_s = 0.005"))
     scenario = _scenario(tmp_path)
-    assert load_scenario(scenario).actuator_overrides()["stabilizer"]["lag_s"] == 0.005    # 120 Hz: >= 1/240 s
-    with pytest.raises(ScenarioError) as info:                                          # 60 Hz: < 1/120 s
+    assert (
+        load_scenario(scenario).actuator_overrides()["stabilizer"]["lag_s"] == 0.005
+    )  # 120 Hz: >= 1/240 s
+    with pytest.raises(ScenarioError) as info:  # 60 Hz: < 1/120 s
         load_scenario(scenario, {"timing.plant_rate_hz": 60, "timing.controller_rate_hz": 60})
     err = info.value
-    assert (err.source, err.key) == (str(path), "actuators.stabilizer.lag_s") and "half a plant period" in err.reason
+    assert (err.source, err.key) == (
+        str(path),
+        "actuators.stabilizer.lag_s",
+    ) and "half a plant period" in err.reason
 
 
 def _cli_run(scenario, out):
     env = dict(os.environ, PYTHONPATH=str(PROJECT_ROOT))
-    return subprocess.run([sys.executable, "-m", "cosim", "run", str(scenario), "--out", str(out)],
-                          cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", "run", str(scenario), "--out", str(out)],
+        cwd=PROJECT_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_the_cli_refuses_a_bad_profile_with_one_line_and_exit_2(tmp_path):
-    """Through ``python -m cosim run``: an unknown name, then a bad file in the project's profiles/."""
+    """Through ``python -m cosim run``: an unknown name, then a bad file in the project's
+    profiles/."""
     path = _scenario(tmp_path, profile="b747_realistc")
     proc = _cli_run(path, tmp_path / "out")
     lines = proc.stderr.splitlines()
@@ -251,14 +309,17 @@ def test_the_cli_refuses_a_bad_profile_with_one_line_and_exit_2(tmp_path):
 
     name = f"_test_bad_{os.getpid()}"
     bad = PROJECT_ROOT / "profiles" / f"{name}.toml"
-    bad.write_text(PROFILE.replace("kind = \"milspec\"", "kind = \"gusty\""), encoding="utf-8")
+    bad.write_text(PROFILE.replace('kind = "milspec"', 'kind = "gusty"'), encoding="utf-8")
     try:
         proc = _cli_run(_scenario(tmp_path, profile=name), tmp_path / "out")
     finally:
         bad.unlink()
     lines = proc.stderr.splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert f"Error: profiles/{name}.toml: turbulence.kind: " in lines[0] and not (tmp_path / "out").exists()
+    assert (
+        f"Error: profiles/{name}.toml: turbulence.kind: " in lines[0]
+        and not (tmp_path / "out").exists()
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -266,7 +327,7 @@ def test_the_cli_refuses_a_bad_profile_with_one_line_and_exit_2(tmp_path):
 
 
 def test_bias_keys_are_one_per_measured_signal():
-    assert NOISE_BIASES == tuple(f"bias_{name}" for name in NOISE_SIGNALS)
+    assert NOISE_BIASES == tuple(f"bias_{name}" for name in MEASURED_SIGNALS)
 
 
 def test_a_short_flight_measures_plant_plus_bias(tmp_path):
@@ -284,13 +345,19 @@ def test_a_short_flight_measures_plant_plus_bias(tmp_path):
     assert len(table) > 100
     for name, b in bias.items():
         offset = (table[f"meas.{name}"] - table[f"plant.{name}"]).to_numpy()
-        np.testing.assert_allclose(offset, b, rtol=0, atol=1e-12 * max(1.0, table[f"plant.{name}"].abs().max()))
+        np.testing.assert_allclose(
+            offset, b, rtol=0, atol=1e-12 * max(1.0, table[f"plant.{name}"].abs().max())
+        )
 
-    noisy = load_scenario(folder / "nominal.toml", {**overrides, "noise.vtas_mps": 0.01, "noise.seed": 3})
+    noisy = load_scenario(
+        folder / "nominal.toml", {**overrides, "noise.vtas_mps": 0.01, "noise.seed": 3}
+    )
     with contextlib.redirect_stdout(io.StringIO()):
         table = fly_scenario(noisy, progress=False).table
     offset = (table["meas.vtas_mps"] - table["plant.vtas_mps"]).to_numpy()
-    draws = np.random.default_rng(3).standard_normal((len(table), 3))[:, 1] * 0.01   # [q, V, theta] per tick
+    draws = (
+        np.random.default_rng(3).standard_normal((len(table), 3))[:, 1] * 0.01
+    )  # [q, V, theta] per tick
     np.testing.assert_allclose(offset, draws + 0.05, rtol=0, atol=1e-9)
 
 
@@ -302,7 +369,9 @@ def test_without_a_bias_the_measurement_is_the_noisy_one_bit_for_bit():
 
     measured = ("q_rad_s", "vtas_mps", "theta_rad")
     out = np.linspace(0.1, 100.0, len(_OUT))
-    noise = SimpleNamespace(enabled=True, seed=9, q_rad_s=1e-3, vtas_mps=0.05, theta_rad=0.0, bias_vtas_mps=0.0)
+    noise = SimpleNamespace(
+        enabled=True, seed=9, q_rad_s=1e-3, vtas_mps=0.05, theta_rad=0.0, bias_vtas_mps=0.0
+    )
     measure = _sensor(noise, measured)
     rng = np.random.default_rng(9)
     idx = np.array([_OUT[m] for m in measured])
@@ -318,7 +387,9 @@ def test_the_realistic_cases_satisfy_the_printed_schema():
     files = sorted((SCENARIOS / "realistic").glob("*.toml"))
     assert len(files) == 8
     for path in files:
-        assert conforms(tomllib.loads(path.read_text(encoding="utf-8")), schema, schema) == [], path.name
+        assert conforms(tomllib.loads(path.read_text(encoding="utf-8")), schema, schema) == [], (
+            path.name
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -328,8 +399,11 @@ def test_the_realistic_cases_satisfy_the_printed_schema():
 
 def _realistic(tmp_path, extra=""):
     path = tmp_path / "r.toml"
-    path.write_text('[scenario]\nname = "r"\nverifies = "x"\nduration_s = 5.0\nprofile = "b747_realistic"\n'
-                    + extra, encoding="utf-8")
+    path.write_text(
+        '[scenario]\nname = "r"\nverifies = "x"\nduration_s = 5.0\nprofile = "b747_realistic"\n'
+        + extra,
+        encoding="utf-8",
+    )
     return path
 
 
@@ -347,12 +421,12 @@ def test_noise_scale_multiplies_every_standard_deviation_not_the_biases(tmp_path
     one = load_scenario(_realistic(tmp_path))
     two = load_scenario(_realistic(tmp_path), overrides={"noise.scale": 2.0})
     zero = load_scenario(_realistic(tmp_path), overrides={"noise.scale": 0.0})
-    for name in NOISE_SIGNALS:
+    for name in MEASURED_SIGNALS:
         assert getattr(two.noise, name) == 2.0 * getattr(one.noise, name)
         assert getattr(zero.noise, name) == 0.0
     for name in NOISE_BIASES:
         assert getattr(two.noise, name) == getattr(one.noise, name) == getattr(zero.noise, name)
-    assert "scale" not in one.as_dict()["noise"]          # the scaled values are what is kept and hashed
+    assert "scale" not in one.as_dict()["noise"]  # the scaled values are what is kept and hashed
     assert load_scenario(_realistic(tmp_path), overrides={"noise.scale": 1.0}).hash == one.hash
 
 

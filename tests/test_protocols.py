@@ -9,14 +9,23 @@ import pytest
 
 from cosim import PROJECT_ROOT
 from cosim.controllers import protocol as controller_protocol
-from cosim.controllers.ism_uio import Controller
+from cosim.controllers.ism_uio import IsmUioController
 from cosim.infra.errors import UnknownSurfaceError
 from cosim.plants import protocol as plant_protocol
 from cosim.plants.jsbsim_plant import JSBSimPlant
 from cosim.plants.linear_plant import LinearPlant
 
-TRIM = SimpleNamespace(mass_kg=263000.0, vtas_mps=92.6, altitude_m=600.0, alpha_rad=0.07, theta_rad=0.07,
-                       fpa_rad=0.0, elevator_rad=0.0, stabilizer_rad=0.01, epr=1.2)
+TRIM = SimpleNamespace(
+    mass_kg=263000.0,
+    vtas_mps=92.6,
+    altitude_m=600.0,
+    alpha_rad=0.07,
+    theta_rad=0.07,
+    fpa_rad=0.0,
+    elevator_rad=0.0,
+    stabilizer_rad=0.01,
+    epr=1.2,
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,19 +43,25 @@ def airframe():
 
 def _members(proto):
     """The protocol's own methods and properties (not the ones typing.Protocol brings)."""
-    return {name: value for name, value in vars(proto).items()
-            if (callable(value) or isinstance(value, property)) and not name.startswith("_")}
+    return {
+        name: value
+        for name, value in vars(proto).items()
+        if (callable(value) or isinstance(value, property)) and not name.startswith("_")
+    }
 
 
 def _parameters(fn):
-    return [p.name for p in inspect.signature(fn).parameters.values()
-            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return [
+        p.name
+        for p in inspect.signature(fn).parameters.values()
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+    ]
 
 
 def _check_signatures(obj, proto):
     """Every method of ``proto`` exists on ``obj`` with the same positional parameter names."""
     members = _members(proto)
-    assert members, proto                              # guards against checking nothing
+    assert members, proto  # guards against checking nothing
     for name, member in members.items():
         impl = getattr(type(obj), name)
         if isinstance(member, property):
@@ -68,7 +83,7 @@ def test_both_plants_satisfy_the_plant_protocol(design, airframe):
 
 @pytest.mark.parametrize("mode", ["fixed", "adaptive"])
 def test_the_ism_uio_controller_satisfies_the_controller_protocol(design, mode):
-    ctrl = Controller.from_design(design, TRIM, 60, mode=mode)
+    ctrl = IsmUioController.from_design(design, TRIM, 60, mode=mode)
     assert isinstance(ctrl, controller_protocol.Controller)
     _check_signatures(ctrl, controller_protocol.Controller)
     assert isinstance(ctrl, controller_protocol.ZeroCopyController)
@@ -90,8 +105,11 @@ def test_the_ism_uio_controller_satisfies_the_controller_protocol(design, mode):
 def test_both_plants_refuse_an_unknown_surface_with_one_error(design, airframe):
     linear = LinearPlant(design, TRIM, 120)
     for plant in (airframe, linear):
-        for call in (lambda: plant.surface_limits("rudder"), lambda: plant.set_stuck("rudder", True),
-                     lambda: plant.set_effectiveness("rudder", 0.5)):
+        for call in (
+            lambda: plant.surface_limits("rudder"),
+            lambda: plant.set_stuck("rudder", True),
+            lambda: plant.set_effectiveness("rudder", 0.5),
+        ):
             with pytest.raises(UnknownSurfaceError, match="rudder"):
                 call()
     # What callers caught before (KeyError from the linear plant, ValueError from the airframe)
@@ -110,8 +128,13 @@ def test_the_loop_imports_no_concrete_plant_or_controller():
             imported.add(node.module)
         elif isinstance(node, ast.Import):
             imported.update(alias.name for alias in node.names)
-    assert "cosim.plants.interface" in imported            # guards against finding no imports
-    concrete = {"cosim.plants.jsbsim_plant", "cosim.plants.linear_plant", "cosim.controllers.ism_uio", "jsbsim"}
+    assert "cosim.plants.interface" in imported  # guards against finding no imports
+    concrete = {
+        "cosim.plants.jsbsim_plant",
+        "cosim.plants.linear_plant",
+        "cosim.controllers.ism_uio",
+        "jsbsim",
+    }
     assert imported & concrete == set()
     source = (PROJECT_ROOT / "cosim" / "sim" / "loop.py").read_text(encoding="utf-8")
     assert "__func__" not in source and "__name__ ==" not in source

@@ -1,20 +1,28 @@
-"""FPA reference: the prefilter's step response against the continuous filter's, and the paper's series."""
+"""FPA reference: the prefilter's step response against the continuous filter's, and the paper's
+series."""
 
 import math
 
 import numpy as np
 import pytest
 
-from cosim.sim.references import FpaReference, paper_fpa_series, peak_rate_per_unit_step, reference_series
 from cosim.config.scenario import FpaStep, ReferenceSpec
 from cosim.infra.units import RAD_PER_DEG
+from cosim.sim.references import (
+    FpaReference,
+    paper_fpa_series,
+    peak_rate_per_unit_step,
+    reference_series,
+)
 
 TAU = 2.0
 STEP_RAD = 3.0 * RAD_PER_DEG
 
 
 def spec(kind="second_order", tau=TAU, steps=(FpaStep(1.0, 3.0),), initial=0.0):
-    return ReferenceSpec(fpa=tuple(steps), prefilter=kind, prefilter_tau_s=tau, initial_fpa_deg=initial)
+    return ReferenceSpec(
+        fpa=tuple(steps), prefilter=kind, prefilter_tau_s=tau, initial_fpa_deg=initial
+    )
 
 
 @pytest.mark.parametrize("rate_hz", [120, 60, 10])
@@ -25,18 +33,20 @@ def test_second_order_step_matches_the_continuous_response_at_every_sample(rate_
     t = np.arange(n) * dt
     after = t >= 1.0 - 1e-9
     s = t[after] - 1.0
-    exact = STEP_RAD * (1.0 - (1.0 + s / TAU) * np.exp(-s / TAU))   # step response of 1/(tau s + 1)^2
+    exact = STEP_RAD * (
+        1.0 - (1.0 + s / TAU) * np.exp(-s / TAU)
+    )  # step response of 1/(tau s + 1)^2
     # Exact ZOH discretization: only float round-off separates the two (1e-12 rad is ~1e-10 deg).
     np.testing.assert_allclose(y[after], exact, atol=1e-12)
-    assert np.all(y[~after] == 0.0)                      # at rest at the initial FPA before the step
+    assert np.all(y[~after] == 0.0)  # at rest at the initial FPA before the step
 
 
 def test_second_order_has_no_overshoot_unit_gain_and_the_stated_peak_rate():
     dt = 1.0 / 120.0
     y = reference_series(spec(), dt, int(60.0 / dt))
-    assert np.all(np.diff(y) >= 0.0)                     # monotonic: critically damped, no overshoot
+    assert np.all(np.diff(y) >= 0.0)  # monotonic: critically damped, no overshoot
     assert y.max() <= STEP_RAD
-    assert y[-1] == pytest.approx(STEP_RAD, rel=1e-9)    # 29.5 tau after the step: e^-29.5 ~ 1e-13
+    assert y[-1] == pytest.approx(STEP_RAD, rel=1e-9)  # 29.5 tau after the step: e^-29.5 ~ 1e-13
     peak = np.max(np.diff(y)) / dt
     # A one-sample difference quotient is the mean rate over dt, within O(dt^2) of the peak here.
     assert peak == pytest.approx(STEP_RAD * peak_rate_per_unit_step("second_order", TAU), rel=1e-4)
@@ -50,7 +60,9 @@ def test_first_order_and_none():
     y = reference_series(spec("first_order"), dt, n)
     s = t[t >= 1.0 - 1e-9] - 1.0
     np.testing.assert_allclose(y[t >= 1.0 - 1e-9], STEP_RAD * (1.0 - np.exp(-s / TAU)), atol=1e-12)
-    raw = reference_series(ReferenceSpec(fpa=(FpaStep(1.0, 3.0),), prefilter="none", prefilter_tau_s=None), dt, n)
+    raw = reference_series(
+        ReferenceSpec(fpa=(FpaStep(1.0, 3.0),), prefilter="none", prefilter_tau_s=None), dt, n
+    )
     assert np.all(raw[t < 1.0 - 1e-9] == 0.0) and np.all(raw[t >= 1.0 - 1e-9] == STEP_RAD)
 
 
@@ -68,7 +80,7 @@ def test_starts_at_rest_at_the_initial_fpa_and_series_steps_are_absolute():
     first = [ref.step(k / 120) for k in range(240)]
     assert all(v == pytest.approx(1.0 * RAD_PER_DEG, abs=1e-15) for v in first)
     later = [ref.step(k / 120) for k in range(240, 120 * 40)]
-    assert later[-1] == pytest.approx(4.0 * RAD_PER_DEG, rel=1e-6)   # absolute 4 deg, not 1 + 4
+    assert later[-1] == pytest.approx(4.0 * RAD_PER_DEG, rel=1e-6)  # absolute 4 deg, not 1 + 4
     assert ref.raw() == 4.0 * RAD_PER_DEG
     ref.reset()
     assert ref.step(0.0) == pytest.approx(1.0 * RAD_PER_DEG)

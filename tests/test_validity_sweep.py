@@ -1,4 +1,5 @@
-"""Linearization validity on real flights: the band exit on a real run table, and the amplitude sweep.
+"""Linearization validity on real flights: the band exit on a real run table, and the amplitude
+sweep.
 
 The sweep is the one the session's shared short night flies after its scenarios (tests/conftest.py,
 ``short_night``: ``nightly --sweep clean_a``, three 6 s flights on two workers through
@@ -11,10 +12,14 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from test_nightly_helpers import SWEEP_AMPLITUDES_DEG as AMPLITUDES_DEG
+from test_nightly_helpers import summary
 
-from cosim.infra.units import DEG_PER_RAD
 from cosim.analysis.validity import DEFAULT_BOUND_DEG, departure
-from test_nightly_helpers import SWEEP_AMPLITUDES_DEG as AMPLITUDES_DEG, summary
+from cosim.infra.units import DEG_PER_RAD
+
+# Not in `make test-fast` (issue 22): the real short night's validity sweep.
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +35,7 @@ def test_sweep_flies_every_amplitude_and_writes_its_summary(sweep):
     assert result["key"] == "reference.fpa[0].fpa_deg"
     assert [p["amplitude"] for p in result["points"]] == list(AMPLITUDES_DEG)
     assert all(p["status"] in ("ok", "diverged") for p in result["points"]), result["points"]
-    recorded = night["validity_sweep"]               # what the night shows in its index
+    recorded = night["validity_sweep"]  # what the night shows in its index
     assert recorded["envelope"] == result["envelope"] and result["bound_deg"] == DEFAULT_BOUND_DEG
     assert recorded["bound_deg"] == DEFAULT_BOUND_DEG
 
@@ -38,7 +43,8 @@ def test_sweep_flies_every_amplitude_and_writes_its_summary(sweep):
 def test_prediction_error_grows_with_amplitude(sweep):
     result, _ = sweep
     errors = [p["max_error_deg"] for p in result["points"]]
-    # the linear model is exact in the small-signal limit; a 12 times larger step must show a larger gap
+    # the linear model is exact in the small-signal limit; a 12 times larger step must show a larger
+    # gap
     assert errors[-1] > errors[0]
 
 
@@ -68,5 +74,10 @@ def test_first_exit_on_a_real_table_is_the_first_sample_outside_the_band(sweep):
     else:
         i = int(np.flatnonzero(table["time_s"].to_numpy() == fpa["first_exit_time_s"])[0])
         assert np.all(err_deg[:i] <= fpa["band"]) and err_deg[i] > fpa["band"]
-        assert res["condition"]["time_s"] <= fpa["first_exit_time_s"] or res["first"]["signal"] != "fpa"
-        assert abs(fpa["error_at_exit"]) == pytest.approx(err_deg[i], rel=1e-12)  # same numbers, two routes
+        assert (
+            res["condition"]["time_s"] <= fpa["first_exit_time_s"]
+            or res["first"]["signal"] != "fpa"
+        )
+        assert abs(fpa["error_at_exit"]) == pytest.approx(
+            err_deg[i], rel=1e-12
+        )  # same numbers, two routes
