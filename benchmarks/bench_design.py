@@ -93,6 +93,7 @@ def breakdown(repeats):
             finally:
                 where = "" if threading.get_ident() == main else " (background)"
                 parts[f"solve {self.name()}{where}"] += time.perf_counter() - t0
+
         return solve
 
     orig_result = PendingStatus.result
@@ -116,7 +117,9 @@ def breakdown(repeats):
             build_design("synthesized", use_cache=False)
             total = time.perf_counter() - t0
             run = dict(parts)
-            run["rest of the calling thread"] = total - sum(v for k, v in parts.items() if "background" not in k)
+            run["rest of the calling thread"] = total - sum(
+                v for k, v in parts.items() if "background" not in k
+            )
             run["total"] = total
             runs.append(run)
     finally:
@@ -136,7 +139,7 @@ def main(argv=None):
     warnings.simplefilter("ignore", UserWarning)
 
     load_before = os.getloadavg()
-    build_design("synthesized", use_cache=False)      # warm imports once
+    build_design("synthesized", use_cache=False)  # warm imports once
     full = _median_s(lambda: build_design("synthesized", use_cache=False), args.repeats)
     full_cpu = _cpu_s(lambda: build_design("synthesized", use_cache=False), args.repeats)
     paper = _median_s(lambda: build_design("paper", use_cache=False), args.repeats)
@@ -151,33 +154,52 @@ def main(argv=None):
     synth_args = (dp, G, normalise_E(model.E, dp.C, dp.B), Ti.T @ model.Q @ Ti, model.R)
     synth = Synthesis(*synth_args)
     gamma = build_design("synthesized", use_cache=False)["solver"]["gamma_2_lmi"]
-    synth.solve(gamma)                                # compile once
+    synth.solve(gamma)  # compile once
     one = _median_s(lambda: synth.solve(gamma), args.repeats)
-    evp = _median_s(lambda: Synthesis(*synth_args, gamma_free=True).smallest_gamma_2(), args.repeats)
+    evp = _median_s(
+        lambda: Synthesis(*synth_args, gamma_free=True).smallest_gamma_2(), args.repeats
+    )
     parts = breakdown(args.repeats)
 
     result = {
-        "full_synthesis_s": {"median": full[0], "min": full[1], "max": full[2], "cpu_median": full_cpu[0],
-                             "calling_thread_cpu_median": full_cpu[1]},
+        "full_synthesis_s": {
+            "median": full[0],
+            "min": full[1],
+            "max": full[2],
+            "cpu_median": full_cpu[0],
+            "calling_thread_cpu_median": full_cpu[1],
+        },
         "one_lmi_solve_s": {"median": one[0], "min": one[1], "max": one[2], "gamma_2": gamma},
         "min_gamma_sdp_s": {"median": evp[0], "min": evp[1], "max": evp[2]},
         "paper_design_s": {"median": paper[0], "min": paper[1], "max": paper[2]},
         "cached_design_s": {"median": cached[0], "min": cached[1], "max": cached[2]},
         "breakdown_s": parts,
-        "repeats": args.repeats, "load_average_before": load_before, "load_average": os.getloadavg(),
-        "machine": machine(), **stamp(),
+        "repeats": args.repeats,
+        "load_average_before": load_before,
+        "load_average": os.getloadavg(),
+        "machine": machine(),
+        **stamp(),
     }
-    print(f"full synthesis  build_design('synthesized'): median {full[0]:.3f} s (min {full[1]:.3f}, max {full[2]:.3f}); "
-          f"CPU {full_cpu[0]:.3f} s, of it {full_cpu[1]:.3f} s in the calling thread")
+    print(
+        f"full synthesis  build_design('synthesized'): median {full[0]:.3f} s (min {full[1]:.3f}, "
+        f"max {full[2]:.3f}); "
+        f"CPU {full_cpu[0]:.3f} s, of it {full_cpu[1]:.3f} s in the calling thread"
+    )
     print(f"one LMI solve   (37),(41)-(43) at gamma_2 = {gamma:.3f}: median {one[0] * 1e3:.1f} ms")
     print(f"min gamma_2 SDP (built, compiled, solved): median {evp[0] * 1e3:.1f} ms")
     print(f"paper gains     build_design('paper'): median {paper[0] * 1e3:.1f} ms")
-    print(f"cached          build_design('synthesized') again in-process: median {cached[0] * 1e3:.1f} ms")
+    print(
+        "cached          build_design('synthesized') again in-process: median "
+        f"{cached[0] * 1e3:.1f} ms"
+    )
     print("breakdown of one full synthesis (medians):")
     for key, value in parts.items():
         print(f"  {key:34s} {value:.3f} s")
-    print(f"repeats {args.repeats}, load average {load_before[0]:.2f} before, {os.getloadavg()[0]:.2f} after, "
-          f"on {os.cpu_count()} cores")
+    print(
+        f"repeats {args.repeats}, load average {load_before[0]:.2f} before, "
+        f"{os.getloadavg()[0]:.2f} after, "
+        f"on {os.cpu_count()} cores"
+    )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2)

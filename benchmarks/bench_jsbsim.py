@@ -1,9 +1,10 @@
-"""Bare stepping rate of the project's JSBSim airframe, with and without the loop's property traffic.
+"""Bare stepping rate of the project's JSBSim airframe, with and without the loop's property
+traffic.
 
 Run: ``.venv/bin/python benchmarks/bench_jsbsim.py [--seconds S] [--json FILE]``. Prints steps per
-second for (a) ``JSBSimPlant.step()`` alone and (b) ``set_inputs`` + ``step`` + ``outputs`` (the three
-command writes and nine output reads the loop does every plant step through cached property nodes).
-Timings, so not a test: the machine is shared.
+second for (a) ``JSBSimPlant.step()`` alone and (b) ``set_inputs`` + ``step`` + ``outputs`` (the
+three command writes and nine output reads the loop does every plant step through cached property
+nodes). Timings, so not a test: the machine is shared.
 """
 
 import argparse
@@ -33,8 +34,12 @@ def bench(seconds_simulated=300.0, rate_hz=120, aircraft="b747_ftc"):
                     plant.step()
                     plant.outputs(out)
             wall = time.perf_counter() - t0
-        results[mode] = {"steps": n, "wall_s": wall, "steps_per_s": n / wall,
-                         "real_time_factor": seconds_simulated / wall}
+        results[mode] = {
+            "steps": n,
+            "wall_s": wall,
+            "steps_per_s": n / wall,
+            "real_time_factor": seconds_simulated / wall,
+        }
     return results
 
 
@@ -45,7 +50,10 @@ def main():
     args = parser.parse_args()
     results = bench(args.seconds)
     for mode, r in results.items():
-        print(f"{mode:14s} {r['steps_per_s']:12.0f} steps/s   {r['real_time_factor']:8.0f} x real time at 120 Hz")
+        print(
+            f"{mode:14s} {r['steps_per_s']:12.0f} steps/s   {r['real_time_factor']:8.0f} x real "
+            "time at 120 Hz"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)
