@@ -108,18 +108,24 @@ def test_schema_to_a_full_disk_is_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_weights_inside_their_bounds_the_synthesis_cannot_meet(work):
+# Slow: the synthesis runs eight CLARABEL solves to their iteration limit (~20 s of CPU) first.
+@pytest.mark.slow
+def test_weights_inside_their_bounds_the_synthesis_cannot_meet(work, tmp_path, monkeypatch):
     # [0.001, 1000] solves since issue 20's regularized CLARABEL retry; [0.001, 0.001], inside the
     # same bounds, still ends in CLARABEL's solver_error (measured 22 Dec 2026).
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / "designs"))  # a failure of its own
     name = _scenario(
         work, '[controller]\ngains = "synthesized"\nallocation_weights = [0.001, 0.001]\n'
     )
     _refused(work, ["run", name, "--out", "out"], "controller.allocation_weights")
-    _refused(
+    (entry,) = (tmp_path / "designs").glob("*.json")  # the reason is kept by its design hash
+    assert "solver_error" in json.loads(entry.read_text(encoding="utf-8"))["failure"]
+    _refused(  # the same design: refused from that record, with the same reason
         work,
         ["design", "--allocation-weights", "0.001", "0.001", "--out", "d.json"],
         "--allocation-weights",
         "cannot be built",
+        "solver_error",
     )
 
 

@@ -20,6 +20,7 @@ def cache_dir(tmp_path, monkeypatch):
     folder = tmp_path / "designs"
     monkeypatch.setenv("COSIM_CACHE_DIR", str(folder))
     monkeypatch.setattr(pipeline, "_CACHE", {})  # nothing from this process's earlier designs
+    monkeypatch.setattr(pipeline, "_FAILED", {})
     return folder
 
 
@@ -42,6 +43,36 @@ def test_a_design_is_written_once_and_read_back_exactly(cache_dir):
     _same(read, built)
     _same(pipeline.build_design("paper"), built)  # from the disk, the same artifact
     assert len(list(cache_dir.glob("*.json"))) == 1
+
+
+def test_a_design_without_solution_is_recorded_and_refused_again_without_solving(
+    cache_dir, monkeypatch
+):
+    # The solver's failure is replaced by one that counts its calls: what is checked is that the
+    # cache keeps the reason and replays it (the real failure: tests/test_bad_files_one_line.py).
+    calls = []
+
+    def no_solution(*args):
+        calls.append(args)
+        raise pipeline.lmi_mod.SynthesisError(
+            "min trace(Z) at gamma_2 = 63.15: status solver_error"
+        )
+
+    monkeypatch.setattr(pipeline, "_build", no_solution)
+    for _ in range(2):
+        with pytest.raises(pipeline.lmi_mod.SynthesisError, match="63.15: status solver_error"):
+            pipeline.build_design("synthesized", allocation_weights=[0.001, 0.001])
+    assert len(calls) == 1  # the second came from this process's record
+    (entry,) = cache_dir.glob("*.json")
+    assert json.loads(entry.read_text(encoding="utf-8"))["failure"].endswith("solver_error")
+    assert cache.load(entry.stem) is None  # a failure is no design
+    pipeline._FAILED.clear()
+    with pytest.raises(pipeline.lmi_mod.SynthesisError, match="solver_error"):
+        pipeline.build_design("synthesized", allocation_weights=[0.001, 0.001])
+    assert len(calls) == 1  # ... and the third from the disk
+    with pytest.raises(pipeline.lmi_mod.SynthesisError):  # without the cache it is solved again
+        pipeline.build_design("synthesized", allocation_weights=[0.001, 0.001], use_cache=False)
+    assert len(calls) == 2
 
 
 def test_each_input_is_its_own_hash():

@@ -83,12 +83,18 @@ def assert_prints_its_readme(name, done):
     assert not missing, f"examples/{name}/README.md shows lines this run did not print: {missing}"
 
 
+#: The examples that fly (10-20 s flights with their reports, 12-23 s each here) are slow: the
+#: fast subset keeps the ones that read, parse and check (issue 22).
+FLIES = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def python_controller(tmp_path_factory):
     out = tmp_path_factory.mktemp("example1")
     return out, run_example("01_python_controller", out)
 
 
+@FLIES
 def test_your_own_python_controller_flies_and_its_files_read_with_pandas(python_controller):
     out, done = python_controller
     assert done.returncode == 0, done.stderr
@@ -105,6 +111,7 @@ def test_your_own_python_controller_flies_and_its_files_read_with_pandas(python_
     assert (out / "run" / "report.html").is_file()
 
 
+@FLIES
 def test_a_python_control_design_flies_through_module_function(tmp_path):
     done = run_example("02_python_control_design", tmp_path)
     assert done.returncode == 0, done.stderr
@@ -117,6 +124,7 @@ def test_a_python_control_design_flies_through_module_function(tmp_path):
     assert np.ptp(table["ctrl.elevator_rad"]) > np.radians(0.5)
 
 
+@FLIES
 def test_an_fmu_from_another_tool_flies_and_the_exported_law_replays_in_fmpy(
     tmp_path, python_controller
 ):
@@ -133,6 +141,7 @@ def test_an_fmu_from_another_tool_flies_and_the_exported_law_replays_in_fmpy(
     assert len(replayed) == 3 and all(float(value) < 1e-9 for value in replayed), done.stdout
 
 
+@FLIES
 def test_explaining_a_flight_names_the_fault_model_and_when_it_acts(tmp_path):
     done = run_example("04_explain", tmp_path)
     assert done.returncode == 0, done.stderr

@@ -16,6 +16,11 @@ another hash is ignored and rebuilt. The JSON holds every float as ``repr`` does
 to the same bits: a design read from the cache flies exactly as the one built (every shipped
 scenario was checked, ``tools/timeseries_digest.py``).
 
+A design the solver cannot solve is kept too, as its reason (``{"design_hash", "failure"}``): the
+synthesis is as deterministic as its success, and a failing one costs the most (with badly scaled
+weights each CLARABEL solve runs to its iteration limit, 2 s apiece, 20 s in all), so a campaign's
+infeasible cell or a night's repeated scenario is refused at once, with the same reason.
+
 This module imports neither cvxpy nor python-control (the synthesis and its LQR cross-check):
 reading a cached design costs milliseconds, building one 0.1-1 s plus their 1-3 s of imports.
 """
@@ -101,6 +106,34 @@ def load(digest):
     if not artifact or table is None:
         return None
     return Design(data=arrays_from_dict(artifact), table=table)
+
+
+def load_failure(digest):
+    """The recorded reason the design of ``digest`` could not be solved, or None."""
+    try:
+        with open(cache_dir() / f"{digest}.json", encoding="utf-8") as fh:
+            entry = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(entry, dict) or entry.get("design_hash") != digest:
+        return None
+    failure = entry.get("failure")
+    return failure if isinstance(failure, str) and failure else None
+
+
+def store_failure(digest, reason):
+    """Record that the design of ``digest`` has no solution, and why (atomically; False when the
+    folder cannot be written)."""
+    from cosim.infra.outputs import write_json_atomic
+
+    try:
+        cache_dir().mkdir(parents=True, exist_ok=True)
+        write_json_atomic(
+            cache_dir() / f"{digest}.json", {"design_hash": digest, "failure": reason}
+        )
+    except OSError:
+        return False
+    return True
 
 
 def store(digest, design):

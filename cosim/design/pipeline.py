@@ -65,6 +65,8 @@ def _L_r(dp, G, F):
 #: In-process results keyed by (gains, model file, its SHA-256, allocation weights, gain bound):
 #: campaigns build the same design for every run, and the synthesis is about a second of SDP solves.
 _CACHE = {}
+#: The same keys for designs the solver could not solve: their reasons.
+_FAILED = {}
 
 
 def build_design(
@@ -156,12 +158,25 @@ def build_design(
         key = key + tuple(sorted(options.items()))
         if key in _CACHE:
             return copy.deepcopy(_CACHE[key])
+    if key in _FAILED:
+        raise lmi_mod.SynthesisError(_FAILED[key])
     digest = design = None
     if key is not None and disk_cache.enabled():  # built before, by this code: read it
         digest = disk_cache.design_hash(gains, key[2], weights, bound, options)
         design = disk_cache.load(digest)
+        failure = None if design is not None else disk_cache.load_failure(digest)
+        if failure is not None:
+            _FAILED[key] = failure
+            raise lmi_mod.SynthesisError(failure)
     if design is None:
-        design = _build(gains, path, weights, bound, options)
+        try:
+            design = _build(gains, path, weights, bound, options)
+        except lmi_mod.SynthesisError as exc:  # as deterministic as a solution: kept like one
+            if key is not None:
+                _FAILED[key] = str(exc)
+            if digest is not None:
+                disk_cache.store_failure(digest, str(exc))
+            raise
         if digest is not None:
             disk_cache.store(digest, design)
     if key is not None:

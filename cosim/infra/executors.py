@@ -68,6 +68,7 @@ class DaskExecutor:
         from distributed import Client
 
         self.address = address
+        _refuse_if_nothing_listens(address)
         try:
             self.client = Client(address, timeout=timeout_s)
         except (OSError, TimeoutError, ValueError) as exc:
@@ -128,6 +129,38 @@ class DaskExecutor:
 
     def close(self):
         self.client.close()
+
+
+#: How long a TCP connection to the scheduler's port may take before it counts as no answer (s).
+PROBE_TIMEOUT_S = 5.0
+
+
+def _refuse_if_nothing_listens(address):
+    """Refuse a ``tcp://`` address at once when its port refuses connections (a typo, a cluster
+    not started): Dask's client retries a refused connection for its whole timeout (30 s), which
+    tolerates a scheduler still starting but makes a wrong address a half-minute wait. A port that
+    accepts, or another scheme, is left to the client."""
+    import socket
+
+    from distributed.comm import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme != "tcp":
+            return
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError):
+        return  # the client names what is wrong with it
+    try:
+        socket.create_connection((host, port), timeout=PROBE_TIMEOUT_S).close()
+    except ConnectionRefusedError:
+        raise InputError(
+            "--scheduler",
+            address,
+            f"cannot connect to a Dask scheduler: nothing listens at {host}:{port}",
+        ) from None
+    except OSError:
+        return  # unreachable for now, or slow: the client waits its timeout and says so
 
 
 def _last_worker(exc):
