@@ -73,8 +73,9 @@ def _cmdline(pid):
 
 
 def _flying_workers(pid):
-    """The children of ``pid`` that are spawned workers with the JSBSim library loaded."""
-    flying = []
+    """The children of ``pid`` that are its pool's workers (forked: the parent's command line;
+    spawned: multiprocessing's) with the JSBSim library loaded."""
+    flying, parent = [], _cmdline(pid)
     for child in _children(pid):
         cmdline = _cmdline(child)
         try:
@@ -82,7 +83,8 @@ def _flying_workers(pid):
                 maps = fh.read()
         except OSError:
             continue
-        if b"multiprocessing.spawn" in cmdline and "jsbsim" in maps.lower():
+        worker = cmdline == parent or b"multiprocessing.spawn" in cmdline
+        if worker and "jsbsim" in maps.lower():
             flying.append(child)
     return flying
 

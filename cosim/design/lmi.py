@@ -35,6 +35,7 @@ Readings (stated, because the printed equations admit more than one):
   ellipsoid in place of a set of initial states; the derivation above stands on its own.
 """
 
+import os
 import threading
 import time
 import warnings
@@ -71,6 +72,16 @@ class SynthesisError(RuntimeError):
 
 _EXECUTOR = None
 _EXECUTOR_LOCK = threading.Lock()
+
+
+def _forget_executor():
+    """In a forked child: the parent's solver thread did not come along, so its executor would
+    queue work for nobody. Start afresh (cosim.infra.parallel forks its workers)."""
+    global _EXECUTOR, _EXECUTOR_LOCK
+    _EXECUTOR, _EXECUTOR_LOCK = None, threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_executor)
 
 
 def _executor():

@@ -1,8 +1,8 @@
-"""The local worker pool: a picklable function mapped over tasks on spawned worker processes,
+"""The local worker pool: a picklable function mapped over tasks on worker processes,
 streaming the outcomes; and the one per-process cache a worker keeps between its tasks. The harness
 maps its tasks through :func:`cosim.infra.executors.map_tasks` (this pool, or a Dask cluster).
 
-Each worker is a one-process ``ProcessPoolExecutor`` (spawn start method), so a worker that dies
+Each worker is a one-process ``ProcessPoolExecutor`` (:data:`START_METHOD`), so a worker that dies
 (segfault, ``os._exit``, SIGKILL, out of memory) takes down only its own executor: the one task it
 was running is reported as a failure naming the lost worker, a fresh worker replaces it and every
 other task goes on undisturbed. An exception raised by the function is reported the same way
@@ -79,6 +79,17 @@ _PER_PROCESS = {}
 _PER_PROCESS_LOCK = threading.Lock()
 
 
+def _fresh_per_process():
+    """In a forked child: start with an empty cache and a lock no parent thread can hold, as a
+    spawned worker does."""
+    global _PER_PROCESS_LOCK
+    _PER_PROCESS.clear()
+    _PER_PROCESS_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_fresh_per_process)
+
+
 def per_process(name, make):
     """The object this process keeps under ``name``, made by ``make()`` at its first use.
 
@@ -134,7 +145,7 @@ def _die_with_parent(parent_pid, use_pdeathsig):
     """Make this worker end when ``parent_pid`` (the process that started it) ends.
 
     PR_SET_PDEATHSIG fires when the *thread* that started the child exits, not the process. A
-    spawn-context ``ProcessPoolExecutor`` (Python 3.11) starts its process in the thread that calls
+    ``ProcessPoolExecutor`` (Python 3.11; spawn or fork) starts its process in the thread that calls
     ``submit`` (our :class:`_Slot`), never in its manager thread (that spawns only to replace a
     worker retired by ``max_tasks_per_child``, which is not used here). The parent's main thread
     ends only with the process, so a worker started from it uses PDEATHSIG; one started from another
@@ -169,6 +180,17 @@ def _is_our_child(pid):
         return int(fields[1]) == os.getpid()  # field 4 of stat: the parent pid
     except (OSError, ValueError, IndexError):
         return False
+
+
+#: How worker processes start. On Linux they are forked from the process that has already
+#: imported what they run (jsbsim, numpy, pandas, the harness): a worker is ready in milliseconds
+#: instead of the ~1 s a spawned interpreter spends importing them, which is most of a short
+#: campaign or night (issue 22: 16 runs of 0.06 s each against 1 s of start-up). A forked worker
+#: uses none of its parent's objects: it runs ``fn(task)`` on what it is sent, builds its own
+#: FGFDMExec and ends with ``os._exit`` (multiprocessing's way), so no inherited finalizer, open
+#: file or database handle acts in it. Elsewhere (macOS, Windows: fork is unsafe or missing) they
+#: are spawned.
+START_METHOD = "fork" if sys.platform.startswith("linux") else "spawn"
 
 
 class _Slot:
@@ -215,11 +237,11 @@ class _Slot:
 
 
 class WorkerPool:
-    """``workers`` spawned worker processes, started when the pool is made; :meth:`map` runs tasks
+    """``workers`` worker processes, started when the pool is made; :meth:`map` runs tasks
     on them, once.
 
     Making the pool first and mapping later lets the caller prepare its tasks while the workers
-    start (a spawned worker takes ~0.5-1 s to import its code).
+    start (a spawned worker takes ~0.5-1 s to import its code, a forked one milliseconds).
 
     Parameters
     ----------
@@ -230,7 +252,7 @@ class WorkerPool:
     """
 
     def __init__(self, workers, initializer=None, initargs=()):
-        self._context = multiprocessing.get_context("spawn")
+        self._context = multiprocessing.get_context(START_METHOD)
         self._initializer, self._initargs = initializer, initargs
         self._slots = []
         try:
