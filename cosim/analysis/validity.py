@@ -63,8 +63,8 @@ def _to_report_units(signal, value):
 
 def surface_rates(table, surface):
     """The surface's rate, rad/s: backward difference of ``plant.<surface>_rad`` over ``time_s``."""
-    pos = table[f"plant.{surface}_rad"].to_numpy(dtype=float)
-    t = table["time_s"].to_numpy(dtype=float)
+    pos = np.asarray(table[f"plant.{surface}_rad"], dtype=float)
+    t = np.asarray(table["time_s"], dtype=float)
     rate = np.zeros_like(pos)
     if pos.size > 1:
         rate[1:] = np.diff(pos) / np.diff(t)
@@ -93,7 +93,7 @@ def flight_condition(table, index, limits=None, window_s=1.0):
         ``position_deg``, ``rate_deg_s``, ``rate_saturated``, ``position_saturated`` (at the moment)
         and the same two ``..._in_window``.
     """
-    t = table["time_s"].to_numpy(dtype=float)
+    t = np.asarray(table["time_s"], dtype=float)
     cond = {"time_s": float(t[index])}
     for key, column, scale in (
         ("dV_mps", "plant.vtas_mps", 1.0),
@@ -102,14 +102,14 @@ def flight_condition(table, index, limits=None, window_s=1.0):
         ("depr", "plant.epr", 1.0),
     ):
         if column in table:
-            values = table[column].to_numpy(dtype=float)
+            values = np.asarray(table[column], dtype=float)
             cond[key] = float((values[index] - values[0]) * scale)
     window = (t >= t[index] - window_s) & (t <= t[index])
     for surface in SURFACES:
         column = f"plant.{surface}_rad"
         if column not in table:
             continue
-        pos = table[column].to_numpy(dtype=float)
+        pos = np.asarray(table[column], dtype=float)
         rate = surface_rates(table, surface)
         info = {
             "position_deg": float(pos[index] * DEG_PER_RAD),
@@ -151,8 +151,8 @@ def signal_departure(table, signal, band):
     plant_col, linear_col = SIGNALS[signal]
     if plant_col not in table or linear_col not in table:
         return None
-    t = table["time_s"].to_numpy(dtype=float)
-    err = table[plant_col].to_numpy(dtype=float) - table[linear_col].to_numpy(dtype=float)
+    t = np.asarray(table["time_s"], dtype=float)
+    err = np.asarray(table[plant_col], dtype=float) - np.asarray(table[linear_col], dtype=float)
     outside = ~(np.abs(err) <= band)
     finite = np.isfinite(err)
     first = int(np.argmax(outside)) if outside.any() else None

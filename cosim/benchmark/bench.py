@@ -98,8 +98,6 @@ def cosim_steps_per_s(quick=False, controller=None):
     dict
         ``cosim_steps_per_s``, ``steps`` (plant frames flown), ``wall_s``, ``status`` of the flight.
     """
-    import pandas  # noqa: F401 - fly() builds its table with pandas; its import is not loop cost
-
     from cosim.runs.assemble import assemble
 
     sc = _scenario(

@@ -40,9 +40,9 @@ def departure_figure(table, result):
     str
         The figure as PNG bytes.
     """
-    t = table["time_s"].to_numpy(dtype=float)
-    plant = table["plant.fpa_rad"].to_numpy(dtype=float) * DEG_PER_RAD
-    linear = table["linear.fpa_rad"].to_numpy(dtype=float) * DEG_PER_RAD
+    t = np.asarray(table["time_s"], dtype=float)
+    plant = np.asarray(table["plant.fpa_rad"], dtype=float) * DEG_PER_RAD
+    linear = np.asarray(table["linear.fpa_rad"], dtype=float) * DEG_PER_RAD
     band = result["signals"]["fpa"]["band"]
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 4.8), sharex=True)
     ax1.fill_between(

@@ -101,11 +101,11 @@ def build_manifest(scenario, flown):
 def write_run_folder(run_dir, mode, flown, metrics, manifest, write_report=True):
     """Write a flown run's folder (``mode``: what :func:`cosim.infra.outputs.check_output_dir`
     said of ``run_dir``): the time series, metrics, design, report and, last, the manifest."""
-    table = flown.table
+    table = flown.data
     with output_folder(run_dir, "run", mode) as folder:
         # Each file atomically: with --force the folder is the user's, not a temporary one.
         with atomic_path(folder / "timeseries.parquet") as tmp:
-            table.to_parquet(tmp, index=False)
+            table.write_parquet(tmp)
         write_json_atomic(folder / "metrics.json", metrics)
         write_json_atomic(folder / "design.json", flown.design)
         files = ["timeseries.parquet", "metrics.json", "design.json", "manifest.json"]

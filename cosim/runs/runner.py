@@ -14,6 +14,7 @@ They are merged on the common time grid into one table. The fault-free twin can 
 :class:`TwinCache` (a campaign's or a night's worker keeps one per process).
 """
 
+import functools
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from cosim.infra.provenance import hash_object
 from cosim.runs.assemble import SURFACES, AirframeBlocks, assemble
 from cosim.runs.run_folder import build_manifest, default_run_dir, write_run_folder
 from cosim.runs.terminal import Progress, interactive
+from cosim.sim.flight_table import FlightTable
 from cosim.sim.loop import OUTPUT_NAMES, Monitor
 
 #: Signals of the twins copied into the merged table under their prefix.
@@ -49,18 +51,18 @@ def _twin_columns(table, flight, prefix):
     """Copy a twin's signals into ``table`` under ``prefix``, row-aligned, NaN where it has no
     row."""
     n = len(table)
-    src = flight.table
+    src = flight.data
     m = min(n, len(src))
     for name in TWIN_SIGNALS:
         col = f"plant.{name}" if name != "sigma" else "ctrl.sigma"
         if col not in src:  # a controller without a switching function
             continue
         values = np.full(n, np.nan)
-        values[:m] = src[col].to_numpy()[:m]
+        values[:m] = src[col][:m]
         table[f"{prefix}.{name}"] = values
     for surface in SURFACES:  # what its actuators were told, for its command-authority metrics
         values = np.full(n, np.nan)
-        values[:m] = src[f"cmd.{surface}_rad"].to_numpy()[:m]
+        values[:m] = src[f"cmd.{surface}_rad"][:m]
         table[f"{prefix}.cmd_{surface}_rad"] = values
 
 
@@ -142,11 +144,12 @@ class ScenarioFlight:
 
     Attributes
     ----------
-    table : pandas.DataFrame
+    data : cosim.sim.flight_table.FlightTable
         The merged time series, one row per controller tick: ``time_s`` (s), the airframe's
         ``plant.*``, ``cmd.*``, ``ctrl.*``, ``meas.*``, ``ref.*`` and lock-step ``linear.*``
         columns, and the twins' ``nominal.*`` and ``linear_cl.*`` (angles in rad, rates in rad/s,
-        speeds in m/s, altitude in m; NaN where a twin stopped early).
+        speeds in m/s, altitude in m; NaN where a twin stopped early). ``table`` is the same as a
+        pandas DataFrame, built at its first use (a run itself reads ``data``, without pandas).
     outcome : Outcome
         How the airframe flight ended (the run's status).
     twins : dict
@@ -170,7 +173,7 @@ class ScenarioFlight:
         The law flown: ``mode``, ``rho``, ``delta``, ``rate_hz`` (Hz), ``discretization``.
     """
 
-    table: object
+    data: FlightTable
     outcome: Outcome
     twins: dict
     trim: object
@@ -183,6 +186,11 @@ class ScenarioFlight:
     surface_limits: dict
     monitor: Monitor
     controller: dict
+
+    @functools.cached_property
+    def table(self):
+        """The merged time series as a ``pandas.DataFrame`` (built once, from ``data``)."""
+        return self.data.to_pandas()
 
     def twin_outcomes(self):
         """The twins' outcomes as plain dicts (as in metrics.json and manifest.json)."""
@@ -305,12 +313,12 @@ def fly_scenario(scenario, progress=None, design=None, twins=None, plan=None):
     finally:
         bar.close()
 
-    table = airframe.flight.table
+    table = airframe.flight.data
     _twin_columns(table, nominal, "nominal")
     _twin_columns(table, linear_cl, "linear_cl")
     controller = airframe.controller
     return ScenarioFlight(
-        table=table,
+        data=table,
         outcome=_outcome(airframe.flight),
         twins={"nominal": _outcome(nominal), "linear_cl": _outcome(linear_cl)},
         trim=airframe.trim,
@@ -339,7 +347,7 @@ def fly_and_score(scenario, progress=None, design=None, twins=None, plan=None):
 
     flown = fly_scenario(scenario, progress=progress, design=design, twins=twins, plan=plan)
     metrics = compute_metrics(
-        flown.table,
+        flown.data,
         scenario,
         flown.outcome.as_dict(),
         surface_limits=flown.surface_limits,

@@ -27,6 +27,7 @@ the lock-step model is advanced with them. The linear plant copies this timing.
 A monitor stops a run that leaves the envelope and says why; the data up to that moment are kept.
 """
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -39,6 +40,7 @@ from cosim.infra.errors import ControllerFailure, PlantFailure
 from cosim.infra.outcomes import RunStatus
 from cosim.infra.units import RAD_PER_DEG
 from cosim.plants.interface import OUTPUT_NAMES
+from cosim.sim.flight_table import FlightTable
 from cosim.sim.record import Recorder
 
 _OUT = {name: i for i, name in enumerate(OUTPUT_NAMES)}
@@ -133,13 +135,20 @@ class Flight:
     """What one flight produced.
 
     ``status`` is ``RunStatus.OK``, ``DIVERGED`` (the monitor stopped it) or ``FAILED`` (the plant
-    raised); ``stop_time_s`` is the time of the last recorded row; ``table`` the recorded rows.
+    raised); ``stop_time_s`` is the time of the last recorded row; ``data`` the recorded rows (a
+    :class:`~cosim.sim.flight_table.FlightTable`), ``table`` the same as a pandas DataFrame (built
+    at its first use: a run reads ``data`` and does not import pandas).
     """
 
     status: RunStatus
     reason: str
     stop_time_s: float
-    table: object
+    data: FlightTable
+
+    @functools.cached_property
+    def table(self):
+        """The recorded rows as a ``pandas.DataFrame`` (built once, from ``data``)."""
+        return self.data.to_pandas()
 
 
 class _FaultTee:
@@ -649,8 +658,8 @@ def fly(
     table = _flight_table(
         lay.rec, lay.columns, derived, lay.alias, controller, context, trim, extra_names, extra
     )
-    stop = float(table["time_s"].iloc[-1]) if len(table) else 0.0
-    return Flight(status=status, reason=reason, stop_time_s=stop, table=table)
+    stop = float(table["time_s"][-1]) if len(table) else 0.0
+    return Flight(status=status, reason=reason, stop_time_s=stop, data=table)
 
 
 def _control(
@@ -833,8 +842,8 @@ def _derived_columns(rows, ratio, rate_hz, reference_rad):
 def _flight_table(
     rec, columns, derived, alias, controller, context, trim, extra_names=(), extra=None
 ):
-    """The recorded rows, ``extra`` columns and the controller's derived columns as one DataFrame
-    built once from one float array (plus the boolean columns).
+    """The recorded rows, ``extra`` columns and the controller's derived columns as one
+    :class:`FlightTable` built once from one float array (plus the boolean columns).
 
     Column order: ``columns`` (the controller's derived ``ctrl.*`` among them), then
     ``extra_names`` (the columns of ``extra``, an array with a row per recorded row), then the
@@ -842,8 +851,6 @@ def _flight_table(
     ``derived[name]`` (an array over the rows, or a constant), else the recorder's column
     ``alias.get(name, name)``.
     """
-    import pandas as pd
-
     rows = rec.n
     data = rec.data[:rows]
     col = {name: i for i, name in enumerate(rec.columns)}
@@ -879,7 +886,6 @@ def _flight_table(
     for name, value in trailing.items():
         values[:, j] = value
         j += 1
-    table = pd.DataFrame(values, columns=names, copy=False)
-    for name in bools:  # at their place among the recorded columns
-        table.insert(columns.index(name), name, data[:, col[name]] > 0.5)
-    return table
+    # The boolean columns at their place among the recorded columns.
+    inserts = [(columns.index(name), name, data[:, col[name]] > 0.5) for name in bools]
+    return FlightTable(names, values, inserts)
