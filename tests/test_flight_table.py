@@ -61,9 +61,10 @@ def test_bad_column_is_refused():
         table.to_arrow()
 
 
-def test_run_process_does_not_import_pandas(tmp_path):
-    """The shipped 60 s run with the paper's gains writes its folder without pandas (the
-    design and the discretized matrices from the caches, filled by a first run)."""
+def test_run_process_imports_neither_pandas_nor_scipy_linalg(tmp_path):
+    """The shipped 60 s run with the paper's gains writes its folder without pandas or
+    scipy.linalg (the design and the discretized matrices from the caches, filled by a first
+    run); nor matplotlib without its report."""
     scenario = ROOT / "scenarios" / "stab_runaway.toml"
     code = (
         "import sys, runpy\n"
@@ -72,7 +73,7 @@ def test_run_process_does_not_import_pandas(tmp_path):
         "    runpy.run_module('cosim', run_name='__main__')\n"
         "except SystemExit as exc:\n"
         "    assert not exc.code, exc.code\n"
-        "print(sorted(m for m in ('pandas', 'matplotlib') if m in sys.modules))\n"
+        "print(sorted(m for m in ('pandas', 'scipy.linalg', 'matplotlib') if m in sys.modules))\n"
     )
     for attempt in ("first", "second"):
         proc = subprocess.run(

@@ -100,5 +100,25 @@ def test_the_zero_order_hold_is_cont2discretes_bit_for_bit():
         phi, gam, _, _, _ = signal.cont2discrete(
             (a, b, np.zeros((0, n)), np.zeros((0, m))), 1 / 120, method="zoh"
         )
-        phi2, gam2 = zoh(a, b, 1 / 120)
-        assert np.array_equal(phi2, phi) and np.array_equal(gam2, gam)
+        computed = zoh(a, b, 1 / 120)  # computed and kept in the (session's) disk cache
+        read = zoh(a, b, 1 / 120)  # read back from it
+        for phi2, gam2 in (computed, read):
+            assert np.array_equal(phi2, phi) and np.array_equal(gam2, gam)
+        # The same layout too (what a product's bits may depend on).
+        assert [x.strides for x in computed] == [x.strides for x in read]
+
+
+def test_a_cached_zero_order_hold_is_recomputed_when_unreadable(monkeypatch, tmp_path):
+    from cosim.infra import discretize
+
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
+    a, b = np.array([[0.0, 1.0], [-2.0, -0.5]]), np.array([[0.0], [1.0]])
+    expected = zoh(a, b, 0.01)
+    (entry,) = (tmp_path / "zoh").glob("*.npy")
+    entry.write_bytes(b"not an array")
+    again = zoh(a, b, 0.01)
+    assert all(np.array_equal(x, y) for x, y in zip(again, expected))
+    np.save(entry, np.zeros((3, 3)))  # another shape: not this discretization's
+    assert all(np.array_equal(x, y) for x, y in zip(zoh(a, b, 0.01), expected))
+    monkeypatch.setenv("COSIM_DESIGN_CACHE", "off")
+    assert discretize._path(a, b, 0.01) is None

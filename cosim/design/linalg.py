@@ -1,7 +1,6 @@
 """Small linear-system tools: numerical rank, invariant zeros, controllability, H-infinity norm."""
 
 import numpy as np
-import scipy.linalg as sla
 
 #: Relative tolerance for rank decisions (singular value / largest singular value).
 RANK_RTOL = 1e-9
@@ -48,6 +47,8 @@ def _square_zeros(A, B, C):
     M = np.block([[A, B], [C, np.zeros((m, m))]])
     N = np.zeros_like(M)
     N[:n, :n] = np.eye(n)
+    import scipy.linalg as sla  # at use: a run reading a cached design needs none of it
+
     w = sla.eigvals(M, N)
     w = w[np.isfinite(w) & (np.abs(w) < 1e8)]
     return np.array(sorted(w, key=lambda z: (z.real, z.imag)), dtype=complex)

@@ -2,7 +2,6 @@
 m0, m1 (52)-(54) and the ingredients of the modulation gain (50). Design coordinates throughout."""
 
 import numpy as np
-import scipy.linalg as sla
 
 from cosim.design.linalg import hinf_norm
 
@@ -89,6 +88,8 @@ def adaptive_gains(plant, obs, G, lambda_0, eta, mu_fraction=0.9, delta_a_factor
     ``delta_a > ||A_delta||``). ``m0 = mu_0 / (2 p1)`` and ``m1 = (1 - mu_0) / (2 sqrt(p1))`` (53).
     """
     A0, n = obs.A0, obs.A0.shape[0]
+    import scipy.linalg as sla  # at use: a run reading a cached design needs none of it
+
     P0 = sla.solve_continuous_lyapunov(A0.T, -np.eye(n))  # A0ᵀ P0 + P0 A0 = -I
     P0 = 0.5 * (P0 + P0.T)
     eig = np.linalg.eigvalsh(P0)

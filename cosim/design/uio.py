@@ -6,7 +6,6 @@ All matrices in design coordinates (see :mod:`cosim.design.model`).
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from cosim.design.linalg import invariant_zeros
 
@@ -44,6 +43,8 @@ def canonical_N(B, EC):
     free: ``X12 = P2^-1 = I_m``; only ``X11 = P1^-1`` is a decision variable.
     """
     n, m = B.shape
+    import scipy.linalg as sla  # at use: a run reading a cached design needs none of it
+
     N1 = sla.null_space(B.T).T  # (n - m) x n, N1 @ B = 0
     if N1.shape[0] != n - m:
         raise ValueError("B does not have full column rank")
