@@ -120,6 +120,41 @@ def _finish(ax, ylabel, legend=False):
         ax.legend(fontsize=7, loc="best")
 
 
+#: Tick intervals at most on a linear x and y axis (matplotlib's default locator, fewer bins: its
+#: "auto" gave 7-10 ticks an axis). A run report's figures have 27 axes; each tick is two lines and
+#: two texts matplotlib creates and lays out, about a fifth of their drawing (issue 22).
+TICK_BINS = {"x": 5, "y": 4}
+_TICK_STEPS = (1, 2, 2.5, 5, 10)  # matplotlib's AutoLocator's
+
+
+def few_ticks(axes):
+    """Give the linear axes of ``axes`` at most :data:`TICK_BINS` tick intervals (the same nice
+    numbers as matplotlib's default), and a log axis its decades labelled without mathtext
+    (``10⁻³`` in the text font: the same label; mathtext's parser costs ~0.2 s a process)."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator, NullFormatter
+
+    for ax in np.ravel(axes):
+        for name, axis in (("x", ax.xaxis), ("y", ax.yaxis)):
+            if axis.get_scale() == "linear":
+                axis.set_major_locator(MaxNLocator(nbins=TICK_BINS[name], steps=_TICK_STEPS))
+            elif axis.get_scale() == "log":
+                axis.set_major_formatter(FuncFormatter(_decade_label))
+                axis.set_minor_formatter(NullFormatter())
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _decade_label(value, _pos=None):
+    """``10ⁿ`` for a power of ten, else nothing (a log axis's major ticks are its decades)."""
+    if not value > 0:
+        return ""
+    exponent = np.log10(value)
+    if abs(exponent - round(exponent)) > 1e-9:
+        return ""
+    return "10" + str(int(round(exponent))).translate(_SUPERSCRIPT)
+
+
 #: Fixed margins (inches) of every figure, room for what tight_layout used to measure: tick labels
 #: and an axis label left of and below each axes, the figure's title on top.
 MARGIN_IN = {"left": 0.9, "right": 0.2, "bottom": 0.6, "top": 0.45}
@@ -144,9 +179,11 @@ def fixed_layout(fig, axes):
     Costs nothing at draw time, unlike ``tight_layout``, which draws every label to measure it
     (about half of a report's figure time), and keeps the figure's size (a "tight" bounding box
     would draw it twice). The gaps allow for the labels each axes has: x tick labels and label
-    between rows unless the x axis is shared, the titles above each row when there are any.
+    between rows unless the x axis is shared, the titles above each row when there are any. The
+    axes get :func:`few_ticks`.
     """
     axes = np.ravel(axes)
+    few_ticks(axes)
     rows, cols = axes[0].get_subplotspec().get_gridspec().get_geometry()
     width, height = fig.get_size_inches()
     title = _title_in(axes)

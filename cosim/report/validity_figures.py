@@ -13,7 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cosim.infra.units import DEG_PER_RAD  # noqa: E402
-from cosim.report.figures import img_tag, png_bytes  # noqa: E402
+from cosim.report import decimate  # noqa: E402
+from cosim.report.figures import DPI, fixed_layout, img_tag, png_bytes  # noqa: E402
 
 __all__ = [
     "departure_figure",
@@ -45,13 +46,18 @@ def departure_figure(table, result):
     linear = np.asarray(table["linear.fpa_rad"], dtype=float) * DEG_PER_RAD
     band = result["signals"]["fpa"]["band"]
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 4.8), sharex=True)
+    ax1.set_title("Linearization validity: FPA against the lock-step linear prediction", fontsize=9)
+    # A fixed layout, drawn once (a "tight" bounding box drew it twice to measure it); laid out
+    # first, so the lines are thinned to the axes' final width.
+    fixed_layout(fig, (ax1, ax2))
     ax1.fill_between(
         t, linear - band, linear + band, color="tab:blue", alpha=0.15, label=f"linear ± {band:.2g}°"
     )
-    ax1.plot(t, linear, color="tab:blue", lw=1.2, label="lock-step linear")
-    ax1.plot(t, plant, color="black", lw=1.0, label="JSBSim airframe")
+    # The lines at the figure's pixel resolution, every extremum kept (cosim.report.decimate).
+    decimate.plot(ax1, t, linear, dpi=DPI, color="tab:blue", lw=1.2, label="lock-step linear")
+    decimate.plot(ax1, t, plant, dpi=DPI, color="black", lw=1.0, label="JSBSim airframe")
     ax1.set_ylabel("FPA [deg]")
-    ax2.plot(t, plant - linear, color="black", lw=1.0)
+    decimate.plot(ax2, t, plant - linear, dpi=DPI, color="black", lw=1.0)
     ax2.axhline(band, color="tab:red", ls="--", lw=0.8)
     ax2.axhline(-band, color="tab:red", ls="--", lw=0.8, label="band")
     fpa = result["signals"]["fpa"]
@@ -69,8 +75,7 @@ def departure_figure(table, result):
     ax2.set_ylabel("airframe − linear [deg]")
     ax2.set_xlabel("time [s]")
     ax1.legend(fontsize=7, loc="best")
-    ax1.set_title("Linearization validity: FPA against the lock-step linear prediction", fontsize=9)
-    return png_bytes(fig)
+    return png_bytes(fig, fixed=True)
 
 
 def envelope_figure(sweep):
