@@ -246,11 +246,11 @@ def fly_rung(task):
         else:
             controller, sensors = ReplayController(task.commands, plan.ctrl_rate_hz), False
         flight = plan.fly(plant, controller, trim, faults=faults, sensors=sensors)
-    table = flight.table
+    table = flight.data  # the columns as numpy arrays (no pandas in a rung's worker)
     signals = {}
     for name in SIGNALS:
         values = np.full(n_ticks, np.nan)
-        column = table[f"plant.{name}"].to_numpy()
+        column = table[f"plant.{name}"]
         values[: len(column)] = column
         signals[name] = values
     return RungResult(

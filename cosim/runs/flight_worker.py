@@ -21,8 +21,11 @@ def setup_flight_worker():
     - standard output (file descriptor 1) to the null device: JSBSim prints a start-up banner from
       C++ each time an airframe is built, which would scroll the progress bar away once per run; a
       run's results go to its row and folder, never to stdout. Standard error is left alone;
-    - the flight code imported once here (numpy, scipy, pandas, pyarrow, jsbsim: ~0.9 s), so a
+    - the flight code imported once here (numpy, pyarrow, jsbsim, the scenario models), so a
       worker's first run costs what every other run costs and the pool is ready when it says so.
+      Neither pandas (a flight's table is numpy columns, :mod:`cosim.sim.flight_table`) nor
+      scipy.linalg (the discretizations come from their disk cache, :mod:`cosim.infra.discretize`;
+      a first discretization imports it then) is needed.
       The design code (cvxpy, python-control) is not needed: the parent builds each design once
       and sends it with the runs (:func:`cosim.campaign.worker.designs_for`).
     """
@@ -31,8 +34,7 @@ def setup_flight_worker():
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     os.close(devnull)
-    import pandas  # noqa: F401 - the flight's table; imported at a run's first table otherwise
-    import scipy.linalg  # noqa: F401 - the controller's and the ZOH's expm, at a run's first flight
+    import pyarrow.parquet  # noqa: F401 - a kept run's time series
 
     import cosim.analysis.metrics  # noqa: F401
     import cosim.config.scenario  # noqa: F401
