@@ -7,7 +7,8 @@ versions of the numerical packages it calls. The SHA-256 of all of these is the 
 design built for it is kept as ``<hash>.json`` in ``.cache/cosim/designs/`` under the checkout
 (git-ignored; the folder ``COSIM_CACHE_DIR`` names instead, when set; ``COSIM_DESIGN_CACHE=off``
 turns the disk cache off). A changed input or line of design code is a new hash, so a stale design
-is never read: the new one is built and written beside it.
+is never read: the new one is built and written beside it. The folder's ``zoh/`` holds the
+discretizations of :mod:`cosim.infra.discretize`, cached the same way.
 
 Each entry is written to a temporary file in the same folder and renamed into place, so a reader
 sees a whole entry or none, and writers racing on one hash (the workers of a night, two runs at
