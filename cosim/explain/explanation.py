@@ -48,7 +48,8 @@ class RunFolder:
     ------
     InputError
         Not a run folder of the harness, unreadable files, a run of an airframe without the ladder's
-        switches or whose files changed since, a missing design, a scenario that no longer rebuilds.
+        switches or whose files changed since, a missing design, a scenario that no longer rebuilds,
+        a file or controller file that is not the one the manifest records.
     """
 
     def __init__(self, run_dir):
@@ -87,6 +88,10 @@ class RunFolder:
             "metrics.json", "the run's metrics are missing: not a finished run"
         )
         self.table = self._table()
+        from cosim.runs.recorded_files import check_recorded_files
+
+        # every file explain reads is the run's (issue 24): its folder's files, the controller's
+        check_recorded_files(self.path, self.manifest)
         self.trim = self.manifest.get("trim")
         if not isinstance(self.trim, dict):
             raise InputError(self.path / "manifest.json", "trim", "missing: the run's trim point")

@@ -4,7 +4,8 @@ atomically, and its report rewritten with the "Explaining the gap" section splic
 The folder is built in a temporary folder and renamed when complete
 (:func:`cosim.infra.outputs.output_folder`); it holds ``timeseries.parquet``, ``metrics.json``,
 ``design.json`` (the artifact flown), ``report.html`` and, written last, ``manifest.json``, whose
-file list says what a later run may replace.
+file list says what a later run may replace and whose ``recorded_files`` the SHA-256 of the files
+and controller files a later ``explain`` reads (:mod:`cosim.runs.recorded_files`).
 """
 
 import copy
@@ -23,6 +24,8 @@ from cosim.infra.outputs import (
     write_json_atomic,
 )
 from cosim.infra.provenance import hash_object, stamp
+from cosim.runs.recorded_files import KEY as RECORDED_KEY
+from cosim.runs.recorded_files import controller_file_records, run_file_records
 
 
 def default_run_dir(scenario):
@@ -95,6 +98,8 @@ def build_manifest(scenario, flown):
             "controller_rate_hz": scenario.timing.controller_rate_hz,
             "record_rate_hz": scenario.timing.controller_rate_hz,
         },
+        # the run folder's own files are added by write_run_folder, once written
+        RECORDED_KEY: {"controller": controller_file_records(scenario.controller)},
     }
 
 
@@ -114,11 +119,16 @@ def write_run_folder(run_dir, mode, flown, metrics, manifest, write_report=True)
 
             write_run_report(folder / "report.html", table, metrics, manifest, design=flown.design)
             files.append("report.html")
+        recorded = {**manifest.get(RECORDED_KEY, {}), "run": run_file_records(folder)}
         # Last, so a run folder with a manifest is complete; the list is what a later run may
         # replace.
         write_json_atomic(
             folder / "manifest.json",
-            {**manifest, MARKER_KEY: {"kind": "run", "files": sorted(files)}},
+            {
+                **manifest,
+                RECORDED_KEY: recorded,
+                MARKER_KEY: {"kind": "run", "files": sorted(files)},
+            },
         )
 
 
