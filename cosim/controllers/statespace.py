@@ -17,6 +17,7 @@ from cosim.config.names import COMMAND_COLUMNS
 from cosim.controllers.protocol import COMMAND_NAMES
 from cosim.controllers.signals import DeviationController, command_offsets, input_offsets
 from cosim.infra.discretize import zoh
+from cosim.infra.errors import ControllerFailure
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,7 +176,9 @@ class _Context:
 class NonlinearController:
     """A python-control ``NonlinearIOSystem`` (from ``system = "module:function"``), in its own
     convention, stepped with its inputs held over each period: a discrete system by its update
-    function, a continuous one integrated by scipy's RK45 (rtol 1e-8, atol 1e-10)."""
+    function, a continuous one integrated by scipy's RK45 (rtol 1e-8, atol 1e-10) in at most
+    :data:`MAX_RK45_STEPS_PER_TICK` steps per period. Whatever the user's system raises, a failed
+    integration, or a period that needs more steps ends the flight as "failed", its data kept."""
 
     rate_hz: int
     input_names: tuple
@@ -183,6 +186,7 @@ class NonlinearController:
     order: tuple
     x0: np.ndarray
     diagnostic_names: tuple = ()
+    ref: str = "the nonlinear system"  # its module:function, for failure reasons
 
     @classmethod
     def from_spec(cls, spec, trim, rate_hz):
@@ -196,6 +200,7 @@ class NonlinearController:
             system=system,
             order=order,
             x0=np.asarray(spec.x0, dtype=float),
+            ref=spec.nonlinear,
         )
         return DeviationController(inner, trim) if spec.signals == "deviation" else inner
 
@@ -204,28 +209,66 @@ class NonlinearController:
 
 
 class _NonlinearContext:
-    __slots__ = ("ctrl", "x", "dt")
+    __slots__ = ("ctrl", "x", "dt", "name")
 
     def __init__(self, ctrl):
         self.ctrl, self.x, self.dt = ctrl, ctrl.x0.copy(), 1.0 / ctrl.rate_hz
+        self.name = ctrl.ref
 
     def step(self, t_s, inputs):
-        from scipy.integrate import solve_ivp
-
         sys_, u, x = self.ctrl.system, np.asarray(inputs, dtype=float), self.x
-        y = np.asarray(sys_.output(t_s, x, u), dtype=float).reshape(-1)
-        if sys_.isdtime(strict=True):
-            self.x = np.asarray(sys_.dynamics(t_s, x, u), dtype=float).reshape(-1)
-        elif x.size:
-            sol = solve_ivp(
-                lambda t, xx: sys_.dynamics(t, xx, u),
-                (t_s, t_s + self.dt),
-                x,
-                rtol=1e-8,
-                atol=1e-10,
-            )
-            self.x = sol.y[:, -1]
-        return [float(y[i]) for i in self.ctrl.order]
+        try:
+            y = np.asarray(sys_.output(t_s, x, u), dtype=float).reshape(-1)
+            if sys_.isdtime(strict=True):
+                self.x = np.asarray(sys_.dynamics(t_s, x, u), dtype=float).reshape(-1)
+            elif x.size:
+                self.x = _integrate(lambda t, xx: sys_.dynamics(t, xx, u), t_s, self.dt, x)
+            return [float(y[i]) for i in self.ctrl.order]
+        except ControllerFailure as exc:
+            raise ControllerFailure(f"system {self.name}: {exc}") from None
+        except Exception as exc:  # a user's system: a failed flight, its data kept
+            raise ControllerFailure(
+                f"system {self.name} raised {type(exc).__name__}: {exc}"
+            ) from None
 
     def close(self):
         """Nothing to release."""
+
+
+#: The most RK45 steps one controller period may take. RK45 is explicit: a mode of rate lambda
+#: needs steps h <~ 3.3 / |lambda| (its stability bound on the real axis). Measured at 120 Hz,
+#: rtol 1e-8, on x' = -lambda x + u: lambda = 1 takes 1 step, 1e3 62, 1e5 326, 1e6 2591, at
+#: ~0.1-0.2 ms a step; so this limit admits modes up to ~4e5 rad/s and bounds a period's cost at
+#: ~0.2 s. Past it (x' = -1e9 x: ~2.4e6 steps per period, a 2 s flight not done after 40 s) the
+#: flight fails at once with the reason: a system that stiff is to be given discrete, sampled at
+#: the controller period. A count, not a wall time, so the verdict does not depend on the
+#: machine's load.
+MAX_RK45_STEPS_PER_TICK = 1000
+
+
+def _integrate(fun, t0, dt, x):
+    """``x`` after ``dt`` s of ``x' = fun(t, x)`` from ``t0`` by scipy's RK45 (rtol 1e-8, atol
+    1e-10): the steps :func:`scipy.integrate.solve_ivp` takes, bounded in number.
+
+    Raises
+    ------
+    ControllerFailure
+        The integrator failed, or the period needed more than MAX_RK45_STEPS_PER_TICK steps.
+    """
+    from scipy.integrate import RK45
+
+    solver = RK45(fun, float(t0), x, float(t0 + dt), rtol=1e-8, atol=1e-10)
+    steps = 0
+    while solver.status == "running":
+        if steps == MAX_RK45_STEPS_PER_TICK:
+            raise ControllerFailure(
+                f"RK45 took {steps} steps, the limit per controller period, and reached only "
+                f"t = {solver.t:.6g} s of [{t0:.6g}, {t0 + dt:.6g}] s (step {solver.h_abs:.3g} s): "
+                "too stiff for an explicit integrator; give it as a discrete system sampled at "
+                "the controller period"
+            )
+        solver.step()
+        steps += 1
+    if solver.status == "failed":
+        raise ControllerFailure(f"RK45 failed at t = {solver.t:.9g} s: {solver.message}")
+    return solver.y
