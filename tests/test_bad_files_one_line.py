@@ -60,7 +60,14 @@ def test_an_npz_that_is_a_directory_or_a_fifo_is_named_so(work):
     name = _scenario(work, STATESPACE.format(system="dir.npz"))
     _refused(work, ["run", name, "--out", "out"], "is a directory")
     name = _scenario(work, STATESPACE.format(system="fifo.npz"), "fifo.toml")
-    _refused(work, ["run", name, "--out", "out"], "not a regular file")
+    _refused(work, ["run", name, "--out", "out"], "is a FIFO, not a regular file")
+    (work / "device.npz").symlink_to("/dev/null")
+    name = _scenario(work, STATESPACE.format(system="device.npz"), "device.toml")
+    _refused(work, ["run", name, "--out", "out"], "is a character device, not a regular file")
+    # a .toml system file (and a profile, a scenario: the same reader) says the same
+    (work / "device_sys.toml").symlink_to("/dev/null")
+    name = _scenario(work, STATESPACE.format(system="device_sys.toml"), "device2.toml")
+    _refused(work, ["run", name, "--out", "out"], "is a character device, not a regular file")
 
 
 @pytest.mark.parametrize("order", [201, 1000])
@@ -78,7 +85,10 @@ def test_a_boolean_dt_is_not_one_second(work):
         'time = "discrete"\ndt_s = true\nD = [[0.0], [0.0], [0.0]]\n', encoding="utf-8"
     )
     name = _scenario(work, STATESPACE.format(system="sys.toml"))
-    _refused(work, ["run", name, "--out", "out"], "dt_s > 0")
+    _refused(work, ["run", name, "--out", "out"], "sys.toml", "dt_s", "not a boolean")
+    np.savez(work / "sys.npz", D=np.zeros((3, 1)), dt_s=np.array(True))
+    name = _scenario(work, STATESPACE.format(system="sys.npz"), "npz.toml")
+    _refused(work, ["run", name, "--out", "out"], "sys.npz", "dt_s", "not a boolean")
 
 
 def test_a_rate_that_is_a_string_is_named_so(work):
@@ -123,12 +133,20 @@ def test_weights_inside_their_bounds_the_synthesis_cannot_meet(work):
     )
 
 
-def test_a_complex_return_is_named_so(work):
+@pytest.mark.parametrize(
+    "value",
+    [
+        "[0.0, -0.03, 1.2 + 1j]",  # a Python complex
+        "np.array([0.0, -0.03, 1.2 + 1e-3j])",  # numpy's: once copied in, imaginary part dropped
+        "[0.0, -0.03, np.complex128(1.2)]",  # a complex zero imaginary part is still complex
+    ],
+)
+def test_a_complex_return_is_named_so(work, value):
     (work / "law.py").write_text(
-        "class Law:\n    input_names = ('vtas_mps',)\n\n    def __init__(self, rate_hz):\n"
-        "        self.rate_hz = rate_hz\n\n    def new_context(self, inputs0):\n"
-        "        return self\n\n    def step(self, t_s, inputs):\n"
-        "        return [0.0, -0.03, 1.2 + 1j]\n",
+        "import numpy as np\n\n\nclass Law:\n    input_names = ('vtas_mps',)\n\n"
+        "    def __init__(self, rate_hz):\n        self.rate_hz = rate_hz\n\n"
+        "    def new_context(self, inputs0):\n        return self\n\n"
+        f"    def step(self, t_s, inputs):\n        return {value}\n",
         encoding="utf-8",
     )
     name = _scenario(
@@ -136,9 +154,10 @@ def test_a_complex_return_is_named_so(work):
     )
     proc = run_cli("run", name, "--out", "out", "--no-report", tmpdir=work.parent / "tmp", cwd=work)
     assert proc.returncode == 1, proc.stderr
+    assert "ComplexWarning" not in proc.stderr
     manifest = json.loads((work / "out" / "manifest.json").read_text(encoding="utf-8"))
     reason = manifest["flights"]["airframe"]["reason"]
-    assert "returned 3 values, not all of them real numbers" in reason
+    assert "returned complex values" in reason and "not real numbers" in reason, reason
     assert "not 3 (" not in reason  # it had 3 values: the count was never the problem
 
 
@@ -176,3 +195,16 @@ def test_explain_refuses_a_design_that_is_not_the_one_flown(flown_run, tmp_path,
         words = ["design.json", "not the design the run flew"]
     path.write_text(json.dumps(design), encoding="utf-8")
     _refused(tmp_path / "work", ["explain", run], *words)
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--law", "lqr", "--out", "x.json"], ["x.json", "--out", "TOML", "name a .toml file"]),
+        (["--out", "x.toml"], ["x.toml", "--out", "JSON", "name a .json file"]),
+    ],
+)
+def test_design_out_names_the_format_it_writes(work, argv, words):
+    # The LQR servo is TOML (a statespace system file), the design artifact JSON: a file named for
+    # the other format is refused before anything is designed, not written in the wrong one.
+    _refused(work, ["design", *argv], *words, "nothing written")

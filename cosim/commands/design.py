@@ -148,6 +148,14 @@ def main(args):
         check_output_file(out, kind="lqr", force=args.force)
         return _lqr(args, out)
     out = Path(os.path.abspath(args.out if args.out is not None else DEFAULT_OUT))
+    if out.suffix.lower() != ".json":
+        # The mirror of the LQR rule: JSON under a .toml name reads as a broken TOML file.
+        raise InputError(
+            out,
+            "--out",
+            "the design artifact is written as JSON (a scenario's [controller] artifact): name "
+            "a .json file (the LQR servo, TOML, is --law lqr); nothing written",
+        )
     check_output_file(out, kind="design", force=args.force)
     return _ism_uio(args, out)
 

@@ -22,7 +22,7 @@ from cosim.config.controller_models import (
 )
 from cosim.config.fields import record_of
 from cosim.infra.errors import ScenarioError
-from cosim.infra.files import read_toml
+from cosim.infra.files import not_regular, read_toml
 from cosim.infra.user_code import load_object
 
 
@@ -389,9 +389,7 @@ def _npz_values(path, source, key):
     if stat.S_ISDIR(mode):
         raise ScenarioError(source, key, f"{path}: is a directory, not a system file")
     if not stat.S_ISREG(mode):
-        raise ScenarioError(
-            source, key, f"{path}: is not a regular file (a FIFO, socket or device)"
-        )
+        raise ScenarioError(source, key, f"{path}: {not_regular(mode)}")
     try:
         with zipfile.ZipFile(path) as archive:
             big = [i for i in archive.infolist() if i.file_size > MAX_NPZ_ARRAY_BYTES]
@@ -423,6 +421,10 @@ def _system_values(data, path):
     if time not in ("continuous", "discrete"):
         raise ScenarioError(path, "", f"time must be 'continuous' or 'discrete', not {time!r}")
     dt = data.get("dt_s")
+    if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float))):
+        # true would otherwise be read as 1 s (bool is an int)
+        what = "a boolean" if isinstance(dt, bool) else f"a {type(dt).__name__}"
+        raise ScenarioError(path, "", f"dt_s must be a number of seconds, not {what} ({dt!r})")
     if time == "discrete" and not (
         isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0
     ):

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from cosim.config.names import COMMAND_NAMES
 from cosim.infra.errors import ScenarioError
+from cosim.infra.files import not_regular
 
 #: FMU variable types an input or output may have, by FMI version (the controller's signals are
 # reals).
@@ -431,7 +432,7 @@ def _open_fmu(path, refuse):
     if stat.S_ISDIR(mode):
         refuse(f"{path} is a directory, not an FMU file (zip an extracted FMU back into a .fmu)")
     if not stat.S_ISREG(mode):
-        refuse(f"{path} is not a regular file (a FIFO, socket or device)")
+        refuse(f"{path} {not_regular(mode)}")
     try:
         archive = zipfile.ZipFile(path)
     except zipfile.BadZipFile as exc:

@@ -7,6 +7,19 @@ import os
 import stat
 
 
+def not_regular(mode):
+    """Why a file of ``st_mode`` ``mode`` that is no directory is not read: ``"is a FIFO, not a
+    regular file"`` (a socket, a character device, a block device)."""
+    kinds = (
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    )
+    kind = next((name for test, name in kinds if test(mode)), "a special file")
+    return f"is {kind}, not a regular file"
+
+
 def _read_bytes(path, error_type, missing):
     """The bytes of the regular file ``path``; every way the read can fail raises ``error_type``."""
     source = str(path)
@@ -27,7 +40,7 @@ def _read_bytes(path, error_type, missing):
         if stat.S_ISDIR(mode):
             raise error_type(source, "", "is a directory, not a file")
         if not stat.S_ISREG(mode):
-            raise error_type(source, "", "is not a regular file (a FIFO, socket or device)")
+            raise error_type(source, "", not_regular(mode))
         chunks = []
         while chunk := os.read(fd, 1 << 20):
             chunks.append(chunk)

@@ -704,11 +704,20 @@ def _control(
 
     width = len(result)
     ctx_step = context.step
+    asarray = np.asarray
 
     def control(vals, out, j, ref):
         res = ctx_step(j * period_s, read(vals, measure(out), ref))
         try:
-            result[:] = res
+            # through an array, so numpy complex values are seen: copied into the row they would
+            # lose their imaginary part with a mere ComplexWarning and fly on as real
+            values = asarray(res)
+            if values.dtype.kind == "c":
+                raise ControllerFailure(
+                    f"the controller's step returned complex values ({res!r:.80}), not real "
+                    f"numbers ({width} values: 3 commands and {width - 3} diagnostics)"
+                )
+            result[:] = values
         except (ValueError, TypeError) as exc:
             count = len(res) if hasattr(res, "__len__") and not isinstance(res, str) else None
             what = (
