@@ -3,6 +3,7 @@ metrics, design and every controller file it reads match the SHA-256 (and row co
 manifest, else one line naming the file, exit 2, nothing written; a manifest written before the
 records is refused with that reason. Through the real CLI, on short real flights."""
 
+import hashlib
 import json
 import shutil
 
@@ -192,6 +193,16 @@ def test_a_replaced_fmu(tmp_path):
     assert entry["role"] == "FMU" and entry["path"] == str((root / "law.fmu").resolve())
     shutil.copy(other, root / "law.fmu")
     _refused(root, run, "law.fmu", "is not the FMU the run flew")
+    # the record edited to the new FMU's hash, or dropped: the scenario's own hash of the FMU (under
+    # scenario_hash) still tells
+    original = (run / "manifest.json").read_text(encoding="utf-8")
+    entry["sha256"] = hashlib.sha256((root / "law.fmu").read_bytes()).hexdigest()
+    (run / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
+    _refused(root, run, "manifest.json", "recorded_files.controller", "differs from the scenario's")
+    manifest["recorded_files"]["controller"] = []
+    (run / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
+    _refused(root, run, "manifest.json", "has no record of the FMU")
+    (run / "manifest.json").write_text(original, encoding="utf-8")
     (root / "law.fmu").unlink()
     _refused(root, run, "law.fmu", "missing")
     shutil.copy(fmu, root / "law.fmu")  # the run's own FMU back: explained

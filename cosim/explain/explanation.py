@@ -91,7 +91,7 @@ class RunFolder:
         from cosim.runs.recorded_files import check_recorded_files
 
         # every file explain reads is the run's (issue 24): its folder's files, the controller's
-        check_recorded_files(self.path, self.manifest)
+        check_recorded_files(self.path, self.manifest, self.scenario.controller)
         self.trim = self.manifest.get("trim")
         if not isinstance(self.trim, dict):
             raise InputError(self.path / "manifest.json", "trim", "missing: the run's trim point")

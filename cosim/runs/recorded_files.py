@@ -27,9 +27,9 @@ KEY = "recorded_files"
 RUN_FILES = ("timeseries.parquet", "metrics.json", "design.json")
 #: What a run folder's file is, in the reason a changed one is refused with.
 _WHAT = {
-    "timeseries.parquet": "is not the time series the run recorded",
-    "metrics.json": "are not the metrics the run computed",
-    "design.json": "is not the design the run flew",
+    "timeseries.parquet": "the time series the run recorded",
+    "metrics.json": "the metrics the run computed",
+    "design.json": "the design the run flew",
 }
 
 #: A controller file's role, as the reason a changed one is refused with names it.
@@ -86,23 +86,31 @@ def _module_file(ref, folder):
     return origin if origin and os.path.isfile(origin) else None
 
 
+def _controller_files(spec, locate=True):
+    """``[(role, path or None, explain_reads)]`` of the controller's files (none for the paper's
+    law, whose design is ``design.json``); a module's path is looked up only with ``locate``."""
+
+    def module(ref):
+        return _module_file(ref, spec.source_dir) if locate else None
+
+    if spec.kind == "fmu":
+        return [("FMU", spec.fmu_path, True)]
+    if spec.kind == "python":
+        return [("class module", module(spec.class_ref), True)]
+    if spec.kind != "statespace" or spec.system is None:
+        return []
+    if spec.nonlinear is not None:
+        return [("system module", module(spec.nonlinear), True)]
+    if ":" in spec.system and not spec.system.endswith((".toml", ".npz")):
+        return [("system module", module(spec.system), False)]
+    return [("system file", str(Path(spec.source_dir) / spec.system), False)]
+
+
 def controller_file_records(spec):
     """``[{"role", "path", "sha256", "bytes", "explain_reads"}]`` of the controller's files (none
     for the paper's law, whose design is ``design.json``)."""
-    found = []
-    if spec.kind == "fmu":
-        found.append(("FMU", spec.fmu_path, True))
-    elif spec.kind == "python":
-        found.append(("class module", _module_file(spec.class_ref, spec.source_dir), True))
-    elif spec.kind == "statespace" and spec.system is not None:
-        if spec.nonlinear is not None:
-            found.append(("system module", _module_file(spec.nonlinear, spec.source_dir), True))
-        elif ":" in spec.system and not spec.system.endswith((".toml", ".npz")):
-            found.append(("system module", _module_file(spec.system, spec.source_dir), False))
-        else:
-            found.append(("system file", str(Path(spec.source_dir) / spec.system), False))
     records = []
-    for role, path, reads in found:
+    for role, path, reads in _controller_files(spec):
         if path is None:  # a module without a file (built in, namespace): nothing to hash
             continue
         path = str(Path(path).resolve())
@@ -120,11 +128,12 @@ def controller_file_records(spec):
     return records
 
 
-def check_recorded_files(run_dir, manifest):
+def check_recorded_files(run_dir, manifest, spec):
     """Refuse (:class:`InputError` naming the file) a run folder whose files are not those its
-    manifest records: a run file or a controller file explain reads that is missing or whose
-    SHA-256 differs, a time series of another length; or a manifest without the records (a run
-    written before they were kept: explain cannot tell its files are the run's)."""
+    manifest records: a run file or a controller file explain reads (``spec``: the run's
+    controller spec) that is missing, not recorded, or whose SHA-256 differs, a time series of
+    another length; or a manifest without the records (a run written before they were kept:
+    explain cannot tell its files are the run's)."""
     run_dir = Path(run_dir)
     source = run_dir / "manifest.json"
     records = manifest.get(KEY)
@@ -141,16 +150,31 @@ def check_recorded_files(run_dir, manifest):
         if not isinstance(recorded, dict):
             raise InputError(source, f"{KEY}.run.{name}", "missing: the file is not recorded")
         _check_file(run_dir / name, recorded, _WHAT[name], rows=name.endswith(".parquet"))
-    for entry in records.get("controller") or ():
-        if isinstance(entry, dict) and entry.get("explain_reads"):
-            what = _ROLES.get(entry.get("role"), "the controller file")
-            _check_file(Path(str(entry.get("path"))), entry, f"is not {what} the run flew")
+    entries = records.get("controller")
+    entries = [e for e in entries if isinstance(e, dict)] if isinstance(entries, list) else []
+    for role, _, reads in _controller_files(spec, locate=False):
+        if not reads:
+            continue
+        entry = next((e for e in entries if e.get("role") == role), None)
+        if entry is None:
+            raise InputError(
+                source,
+                f"{KEY}.controller",
+                f"has no record of the {role}, which explain reads: it cannot be checked",
+            )
+        if role == "FMU" and entry.get("sha256") != spec.sha256:  # the scenario's, under its hash
+            raise InputError(
+                source, f"{KEY}.controller", "the FMU's SHA-256 differs from the scenario's"
+            )
+        path = Path(spec.fmu_path) if role == "FMU" else Path(str(entry.get("path")))
+        _check_file(path, entry, f"{_ROLES[role]} the run flew")
 
 
 def _check_file(path, recorded, what, rows=False):
-    """Refuse ``path`` unless its SHA-256 (and, for a table, its row count) is ``recorded``'s."""
+    """Refuse ``path`` unless its SHA-256 (and, for a table, its row count) is ``recorded``'s;
+    ``what`` is what it should be ("the design the run flew")."""
     if not path.is_file():
-        raise InputError(path, "", f"missing or not a file: {what} (manifest.json {KEY})")
+        raise InputError(path, "", f"missing or not a file: manifest.json records {what} here")
     try:
         digest = _sha256(path)
     except OSError as exc:
@@ -165,4 +189,7 @@ def _check_file(path, recorded, what, rows=False):
             now = None
         if now != recorded.get("rows"):
             detail = f"{now} rows where the run wrote {recorded.get('rows')}"
-    raise InputError(path, "", f"{what}: {detail} ({KEY}); explain would explain another run")
+    verb = "are" if what.startswith("the metrics") else "is"
+    raise InputError(
+        path, "", f"{verb} not {what}: {detail} ({KEY}); explain would explain another run"
+    )
