@@ -129,7 +129,7 @@ def test_export_fmu_replaces_its_own_and_force_replaces_a_link_not_its_target(pl
         (["--law", "lqr", "--out", "my_scenario.toml"], ["my_scenario.toml", "not an LQR system"]),
         (["--law", "lqr", "--out", "x.json"], ["x.json", "TOML", ".toml suffix"]),
         (["--out", "user.json"], ["user.json", "not a design artifact"]),
-        (["--out", "my_scenario.toml"], ["my_scenario.toml", "not a design artifact"]),
+        (["--out", "my_scenario.toml"], ["my_scenario.toml", "JSON", "name a .json file"]),
         (["--law", "lqr", "--out", "link.toml"], ["link.toml"]),
     ],
 )
