@@ -27,7 +27,8 @@ outputs = ["elevator_cmd_rad", "stabilizer_cmd_rad", "epr_cmd"]
 """
 #: Each system is an ordinary first-order lag until t = 0.5 s, so the run has rows to keep (and
 #: nothing at load or at trim could tell): then x' = -1e9 x, which RK45 needs ~2.4e6 steps per
-#: 1/120 s for (measured: a 2 s flight not done after 40 s), or an update that raises.
+#: 1/120 s for (measured: a 2 s flight not done after 40 s), an update that raises, or one that
+#: returns NaN (the integrator fails).
 MODULE = """import control
 import numpy as np
 
@@ -37,6 +38,8 @@ def update(t, x, u, params):
         return -np.asarray(x) + u[0]
     if "{name}" == "stiff":
         return -1e9 * np.asarray(x) + u[0]
+    if "{name}" == "nan":
+        return np.array([np.nan])
     raise ValueError("update failed")
 
 
@@ -52,6 +55,7 @@ def system():
     [
         ("stiff", f"RK45 took {MAX_RK45_STEPS_PER_TICK} steps, the limit per controller period"),
         ("raising", "raised ValueError: update failed"),
+        ("nan", "RK45 failed at t = 0.5 s"),  # solve_ivp returned its last state, and flew on
     ],
 )
 def test_a_stiff_or_raising_system_is_a_failed_run_with_its_data(tmp_path, name, reason):

@@ -267,8 +267,8 @@ def _integrate(fun, t0, dt, x):
                 "too stiff for an explicit integrator; give it as a discrete system sampled at "
                 "the controller period"
             )
-        solver.step()
+        message = solver.step()
         steps += 1
     if solver.status == "failed":
-        raise ControllerFailure(f"RK45 failed at t = {solver.t:.9g} s: {solver.message}")
+        raise ControllerFailure(f"RK45 failed at t = {solver.t:.6g} s: {message}")
     return solver.y
