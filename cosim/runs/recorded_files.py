@@ -137,7 +137,13 @@ def check_recorded_files(run_dir, manifest, spec):
     run_dir = Path(run_dir)
     source = run_dir / "manifest.json"
     records = manifest.get(KEY)
-    if not isinstance(records, dict) or not isinstance(records.get("run"), dict):
+    if records is not None and not (
+        isinstance(records, dict) and isinstance(records.get("run"), dict)
+    ):
+        raise InputError(
+            source, KEY, "is not the record a run writes (edited?): explain cannot check the files"
+        )
+    if records is None:
         raise InputError(
             source,
             KEY,
