@@ -6,6 +6,7 @@ Budget: ~10 s (worker processes are spawned, which costs about a second each on 
 
 import os
 import signal
+import sys
 import time
 
 import pytest
@@ -25,8 +26,14 @@ def misbehave(task):
         raise ValueError(f"bad value {value}")
     if kind == "exit":
         os._exit(3)
+    if kind == "exit0":
+        os._exit(0)
     if kind == "sigkill":
         os.kill(os.getpid(), signal.SIGKILL)
+    if kind == "sys.exit":
+        sys.exit(0)
+    if kind == "keyboard":
+        raise KeyboardInterrupt
     return value * value, os.getpid()
 
 
@@ -71,6 +78,21 @@ def test_raise_and_worker_death_are_recorded_and_the_rest_goes_on():
     # ones.
     dead = {outcomes[2].worker, outcomes[4].worker}
     assert all(outcomes[i].worker not in dead for i in (5, 6))
+    assert outcomes[2].error.endswith("(exit status 3)")
+    assert outcomes[4].error.endswith("(killed by SIGKILL)")
+
+
+def test_a_worker_ending_mid_task_with_status_0_or_a_base_exception_is_a_failed_task():
+    """A task's ``os._exit(0)`` is a lost worker (status 0 is no result); its ``sys.exit(0)`` or
+    ``KeyboardInterrupt`` (a worker ignores SIGINT: user code's) is a failed task, and the map goes
+    on instead of ending in the parent."""
+    tasks = [("exit0", 1), ("sys.exit", 2), ("keyboard", 3), ("ok", 4)]
+    outcomes = {o.index: o for o in map_tasks(misbehave, tasks, workers=2)}
+    assert outcomes[0].lost_worker and outcomes[0].error.endswith("(exit status 0)")
+    assert not outcomes[1].ok and not outcomes[1].lost_worker
+    assert outcomes[1].error == "SystemExit(0) raised by code the task ran (not a signal)"
+    assert not outcomes[2].ok and outcomes[2].error.startswith("KeyboardInterrupt()")
+    assert outcomes[3].ok and outcomes[3].value[0] == 16
 
 
 def test_tasks_are_consumed_lazily():

@@ -5,6 +5,12 @@ A user's controller (or FMU slave, or system function) runs in the harness's pro
 still stop the harness. :func:`install` replaces Python's SIGINT handler with one that raises
 :class:`SignalInterrupt`, a ``KeyboardInterrupt`` like the default handler's, so :func:`signalled`
 tells the two apart by the exception itself (no state kept between interrupts).
+
+A process that flies for another (a local pool's worker, the forked child of a contained run:
+:mod:`cosim.runs.contained`) calls :func:`install_worker` instead: it ignores SIGINT, since its
+parent takes the Ctrl-C and ends it, so no ``KeyboardInterrupt`` there is a signal. Nor is one
+raised in any thread but the main one (Python runs signal handlers in the main thread only: a Dask
+worker's task threads), whatever the handler.
 """
 
 import signal
@@ -26,11 +32,39 @@ def install():
             signal.signal(signal.SIGINT, _on_sigint)
 
 
+def install_worker():
+    """A worker process's handling: SIGINT ignored (its parent handles Ctrl-C and ends it), so
+    every ``KeyboardInterrupt`` here is user code's (:func:`signalled` is False)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def signalled(exc):
-    """True when ``exc`` is a KeyboardInterrupt that a real SIGINT raised (where :func:`install`
-    ran; elsewhere every KeyboardInterrupt counts as real)."""
+    """True when ``exc`` is a KeyboardInterrupt that a real SIGINT raised: in the main thread,
+    SIGINT not ignored (:func:`install_worker`), and, where :func:`install` ran, a
+    :class:`SignalInterrupt` (elsewhere every KeyboardInterrupt of the main thread counts as
+    real)."""
     if not isinstance(exc, KeyboardInterrupt):
         return False
-    if signal.getsignal(signal.SIGINT) is not _on_sigint:
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    handler = signal.getsignal(signal.SIGINT)
+    if handler is signal.SIG_IGN:
+        return False
+    if handler is not _on_sigint:
         return True
     return isinstance(exc, SignalInterrupt)
+
+
+def raised_by_code(exc):
+    """True when ``exc`` ends what user code was doing without being a real interrupt: any
+    BaseException that is not an Exception and not :func:`signalled` (``SystemExit``, a
+    ``KeyboardInterrupt`` no signal raised, ``BaseException`` itself)."""
+    return not isinstance(exc, Exception) and not signalled(exc)
+
+
+def described(exc):
+    """A BaseException user code raised, in words: ``SystemExit(0)``, ``KeyboardInterrupt()``."""
+    if isinstance(exc, SystemExit):
+        return f"SystemExit({exc.code!r})"
+    return f"{type(exc).__name__}({exc})"

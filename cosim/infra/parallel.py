@@ -98,11 +98,24 @@ def worker_id():
 
 
 def _call(fn, task):
-    """Run in the worker: call ``fn(task)`` and turn an exception into data."""
+    """Run in the worker: call ``fn(task)`` and turn an exception into data, and so a
+    BaseException user code raised (``sys.exit``, its own ``KeyboardInterrupt``: a worker ignores
+    SIGINT, so none is a signal), which would otherwise reach the parent and end its map."""
+    from cosim.infra import interrupts
+
     try:
         return True, fn(task), None, None
     except Exception as exc:  # a failed task is a result, not a crash of the pool
         return False, None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+    except BaseException as exc:
+        if not interrupts.raised_by_code(exc):
+            raise
+        return (
+            False,
+            None,
+            f"{interrupts.described(exc)} raised by code the task ran (not a signal)",
+            traceback.format_exc(),
+        )
 
 
 #: How often a worker without PR_SET_PDEATHSIG checks that its parent lives, s: the longest an
@@ -154,7 +167,10 @@ def _worker_setup(parent_pid, use_pdeathsig, initializer, initargs):
     _die_with_parent(parent_pid, use_pdeathsig)
     # Ctrl-C is handled by the parent, which stops its workers; a worker that also received the
     # terminal's SIGINT would print a second traceback and could die before the parent decides.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # So every KeyboardInterrupt in a worker is user code's (cosim.infra.interrupts).
+    from cosim.infra import interrupts
+
+    interrupts.install_worker()
     if initializer is not None:
         initializer(*initargs)
 
@@ -205,6 +221,16 @@ class _Slot:
                 os.kill(self.pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
                 pass
+
+    def how_ended(self):
+        """How the worker process ended, in words (``exit status 0``, ``killed by SIGSEGV``), or
+        ``""`` when the executor no longer knows it (read from its process record: private to
+        ``concurrent.futures``, so absent is allowed)."""
+        process = (getattr(self.executor, "_processes", None) or {}).get(self.pid)
+        if process is None:
+            return ""
+        process.join(1.0)  # it has died: this only reaps it
+        return "" if process.exitcode is None else exit_words(process.exitcode)
 
     def discard(self):
         """Let go of a worker that has died (its executor is broken)."""
@@ -307,12 +333,16 @@ class WorkerPool:
                         )
                         idle.append(slot)
                     except BrokenProcessPool:
+                        # A worker that ends mid-task is a loss whatever its exit status: user code
+                        # calling os._exit(0) there is not a result.
+                        how = slot.how_ended()
                         outcome = TaskOutcome(
                             slot.index,
                             task,
                             False,
                             None,
-                            f"worker lost: process {slot.worker} died while running this task",
+                            f"worker lost: process {slot.worker} died while running this task"
+                            + (f" ({how})" if how else ""),
                             None,
                             True,
                             slot.worker,
@@ -342,6 +372,17 @@ class WorkerPool:
             raise
         finally:
             self.close()
+
+
+def exit_words(code):
+    """A process's end in words from its exit code as ``multiprocessing`` gives it (negative: the
+    signal that killed it): ``exit status 0``, ``killed by SIGSEGV``."""
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit status {code}"
 
 
 def pool_size(workers, n_tasks=None):
