@@ -8,6 +8,7 @@ folder; what one table can check alone is checked here.
 
 from __future__ import annotations
 
+import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -271,6 +272,32 @@ class PythonTable(_External):
     )
 
     model_config = Table.model_config | {"populate_by_name": True}
+
+    @field_validator("options")
+    @classmethod
+    def _recordable(cls, options):
+        # The options are recorded in the run's manifest.json: a TOML date or time has no JSON
+        # form, so it is refused here, before the class is constructed or anything flies.
+        for path, value in _leaves(options):
+            if isinstance(value, (datetime.date, datetime.time)):
+                fail(
+                    f"is a TOML {type(value).__name__} ({value}); options are recorded in the "
+                    "run's manifest.json, which has no date or time type: give it as a string",
+                    *path,
+                )
+        return options
+
+
+def _leaves(value, path=()):
+    """``(key path, value)`` of every leaf of nested tables and arrays (TOML's values)."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from _leaves(item, path + (str(key),))
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            yield from _leaves(item, path + (str(i),))
+    else:
+        yield path, value
 
 
 class FmuTable(_External):

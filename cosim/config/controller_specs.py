@@ -23,7 +23,7 @@ from cosim.config.controller_models import (
 from cosim.config.fields import record_of
 from cosim.infra.errors import ScenarioError
 from cosim.infra.files import read_toml
-from cosim.infra.user_code import load_object
+from cosim.infra.user_code import call_at_load, load_object
 
 
 def _mode(spec):
@@ -439,17 +439,34 @@ def _system_values(data, path):
     return mats, (None if time == "continuous" else float(dt)), names["inputs"], names["outputs"]
 
 
+#: The systems ``module:function`` factories returned in this process, by (folder, reference):
+#: each factory is called once per process (at its scenario's first load), and the flights build
+#: their controller from the system it returned (:func:`loaded_system`). A module is imported once
+#: per process too, so a second call could only differ by the function's own state.
+_SYSTEMS = {}
+
+
+def loaded_system(ref, folder, source=""):
+    """The system ``ref`` (``module:function``) returned when its scenario was loaded in this
+    process; called now (and checked) in a process that never loaded it."""
+    key = (str(folder), ref)
+    if key not in _SYSTEMS:
+        _system_function(ref, source, folder)
+    return _SYSTEMS[key]
+
+
 def _system_function(ref, source, folder):
     """(matrices, dt, nonlinear, inputs, outputs) of a ``module:function`` returning a control
-    system."""
+    system, the function called once per process (:data:`_SYSTEMS`)."""
     import control
 
     key = "controller.system"
-    fn = load_object(ref, folder, source, key)
-    try:
-        sys_ = fn()
-    except Exception as exc:  # a user's function
-        raise ScenarioError(source, key, f"{ref}() raised {type(exc).__name__}: {exc}") from None
+    cached = _SYSTEMS.get((str(folder), ref))
+    if cached is None:
+        fn = load_object(ref, folder, source, key)
+        sys_ = call_at_load(fn, source, key, f"{ref}()")
+    else:
+        sys_ = cached
     if sys_ is True or not isinstance(sys_, control.NonlinearIOSystem):
         raise ScenarioError(
             source,
@@ -463,6 +480,7 @@ def _system_function(ref, source, folder):
             source, key, f"{ref}() is discrete with an unspecified dt (True); give its period"
         )
     dt = None if not dt else float(dt)
+    _SYSTEMS[(str(folder), ref)] = sys_  # checked: what every later load and flight takes
     if isinstance(sys_, control.StateSpace):
         mats = {"A": sys_.A, "B": sys_.B, "C": sys_.C, "D": sys_.D}
         return mats, dt, None, None, None

@@ -13,10 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.config.fields import DEFAULT_AIRSPEED_FILTER_TAU_S
+from cosim.config.names import COMMAND_COLUMNS
 from cosim.controllers.protocol import SIGNAL_NAMES
 from cosim.controllers.signals import DeviationController
 from cosim.infra.errors import ControllerFailure, ScenarioError
-from cosim.infra.user_code import load_object
+from cosim.infra.user_code import call_at_load, load_object
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,9 @@ class ControllerRecipe:
         The FMU kind's checked plan (:func:`cosim.controllers.fmu_check.check_fmu_controller`).
     user_object : object or None
         The python kind's instance, constructed once (``Class(rate_hz=..., **options)``).
+    diagnostic_names : tuple of str
+        The python kind's diagnostics, as read and checked at load (never read again: a property
+        may answer differently the second time).
     """
 
     spec: object
@@ -44,6 +48,7 @@ class ControllerRecipe:
     input_names: tuple
     fmu_plan: object = None
     user_object: object = None
+    diagnostic_names: tuple = ()
 
     def build(self, trim, vtas_ref_mps=None):
         """The controller (a :class:`~cosim.controllers.protocol.Controller`) about ``trim``."""
@@ -69,7 +74,13 @@ class ControllerRecipe:
 
             return StateSpaceController.from_spec(spec, trim, rate_hz)
         if spec.kind == "python":
-            inner = UserController(self.user_object, spec.class_ref)
+            inner = UserController(
+                self.user_object,
+                spec.class_ref,
+                rate_hz=rate_hz,
+                input_names=self.input_names,
+                diagnostic_names=self.diagnostic_names,
+            )
         else:
             from cosim.controllers.fmu import FmuController
 
@@ -93,8 +104,10 @@ def prepare_controller(spec, design, rate_hz, source=""):
     if spec.kind == "statespace":
         return ControllerRecipe(spec, design, rate_hz, tuple(spec.inputs))
     if spec.kind == "python":
-        obj = load_user_class(spec, str(source), rate_hz)
-        return ControllerRecipe(spec, design, rate_hz, tuple(obj.input_names), user_object=obj)
+        obj, names, diagnostics = load_user_class(spec, str(source), rate_hz)
+        return ControllerRecipe(
+            spec, design, rate_hz, names, user_object=obj, diagnostic_names=diagnostics
+        )
     if spec.kind == "fmu":
         from cosim.controllers.fmu_check import check_fmu_controller
 
@@ -120,13 +133,14 @@ def build_controller(spec, design, trim, rate_hz, vtas_ref_mps=None, source=""):
 class UserController:
     """A user's class (``kind = "python"``) as the loop flies it: whatever its ``new_context`` or
     ``step`` raises ends the run as "failed" with the class named (a user's code failing is a run
-    outcome, not a harness bug), and a context without ``close`` needs none."""
+    outcome, not a harness bug), and a context without ``close`` needs none. Its rate, inputs and
+    diagnostics are those :func:`load_user_class` read and checked once."""
 
-    def __init__(self, obj, name):
+    def __init__(self, obj, name, rate_hz, input_names, diagnostic_names=()):
         self.obj, self.name = obj, name
-        self.rate_hz = obj.rate_hz
-        self.input_names = tuple(obj.input_names)
-        self.diagnostic_names = tuple(getattr(obj, "diagnostic_names", ()))
+        self.rate_hz = rate_hz
+        self.input_names = tuple(input_names)
+        self.diagnostic_names = tuple(diagnostic_names)
 
     def new_context(self, inputs0):
         try:
@@ -211,55 +225,89 @@ def describe(controller, spec):
 
 
 def load_user_class(spec, source, rate_hz):
-    """Import and construct the user's class once; refuse what cannot fly. Returns the instance."""
-    cls = load_object(spec.class_ref, spec.source_dir, source, "controller.class")
+    """Import and construct the user's class once; read and check what the loop will use of it
+    (each attribute read once: a property that raises, or answers oddly, is refused here, not met
+    mid-flight). Anything the user's code raises here, ``sys.exit`` included, is a ScenarioError.
+
+    Returns
+    -------
+    (obj, input_names, diagnostic_names) : object, tuple of str, tuple of str
+    """
+    key, ref = "controller.class", spec.class_ref
+    cls = load_object(ref, spec.source_dir, source, key)
     if not isinstance(cls, type):
-        raise ScenarioError(source, "controller.class", f"{spec.class_ref} is not a class")
-    try:
-        obj = cls(rate_hz=rate_hz, **spec.option_map())
-    except Exception as exc:  # a user's constructor
-        raise ScenarioError(
-            source,
-            "controller.options",
-            f"{spec.class_ref}(rate_hz={rate_hz}, **options) raised {type(exc).__name__}: {exc}",
-        ) from None
-    missing = [a for a in ("rate_hz", "input_names", "new_context") if not hasattr(obj, a)]
+        raise ScenarioError(source, key, f"{ref} is not a class")
+    obj = call_at_load(
+        lambda: cls(rate_hz=rate_hz, **spec.option_map()),
+        source,
+        "controller.options",
+        f"{ref}(rate_hz={rate_hz}, **options)",
+    )
+    _absent = object()
+    values = {}
+    for attr in ("rate_hz", "input_names", "new_context", "diagnostic_names"):
+        values[attr] = call_at_load(
+            lambda attr=attr: getattr(obj, attr, _absent), source, key, f"reading {ref}.{attr}"
+        )
+    missing = [a for a in ("rate_hz", "input_names", "new_context") if values[a] is _absent]
     if missing:
         raise ScenarioError(
             source,
-            "controller.class",
-            f"{spec.class_ref} does not implement the Controller "
+            key,
+            f"{ref} does not implement the Controller "
             f"protocol: no {', '.join(missing)} (see cosim/controllers/protocol.py)",
         )
-    if isinstance(obj.rate_hz, bool) or not isinstance(obj.rate_hz, (int, float)):
+    rate = values["rate_hz"]
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)):
+        raise ScenarioError(source, key, f"{ref}.rate_hz is {rate!r:.80}, not a number of Hz")
+    if rate != rate_hz:
         raise ScenarioError(
             source,
-            "controller.class",
-            f"{spec.class_ref}.rate_hz is {obj.rate_hz!r}, not a number of Hz",
+            key,
+            f"{ref} runs at {rate} Hz; the scenario's controller rate is {rate_hz} Hz",
         )
-    if obj.rate_hz != rate_hz:
-        raise ScenarioError(
-            source,
-            "controller.class",
-            f"{spec.class_ref} runs at {obj.rate_hz} Hz; the "
-            f"scenario's controller rate is {rate_hz} Hz",
-        )
-    names = list(obj.input_names)
+    names = _names(values["input_names"], ref, "input_names", source)
     bad = [n for n in names if n not in SIGNAL_NAMES]
     if bad or len(set(names)) != len(names):
         raise ScenarioError(
             source,
-            "controller.class",
-            f"{spec.class_ref}.input_names must be distinct "
-            f"signals of {', '.join(SIGNAL_NAMES)}; got {names}",
+            key,
+            f"{ref}.input_names must be distinct "
+            f"signals of {', '.join(SIGNAL_NAMES)}; got {list(names)}",
         )
-    diag = list(getattr(obj, "diagnostic_names", ()))
-    if not all(isinstance(d, str) and d.isidentifier() for d in diag) or len(set(diag)) != len(
-        diag
-    ):
+    diag = values["diagnostic_names"]
+    diag = () if diag is _absent else _names(diag, ref, "diagnostic_names", source)
+    check_diagnostic_names(diag, source, key, f"{ref}.diagnostic_names")
+    return obj, names, diag
+
+
+def _names(value, ref, attr, source):
+    """A user's sequence of names as a tuple of str; a ScenarioError when it is none (a number, a
+    bare string, a sequence holding other things)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
         raise ScenarioError(
             source,
             "controller.class",
-            f"{spec.class_ref}.diagnostic_names must be distinct identifiers; got {diag}",
+            f"{ref}.{attr} is {value!r:.80}, not a list or tuple of names",
         )
-    return obj
+    if not all(isinstance(n, str) for n in value):
+        raise ScenarioError(
+            source, "controller.class", f"{ref}.{attr} holds {list(value)!r:.80}, not only names"
+        )
+    return tuple(value)
+
+
+def check_diagnostic_names(names, source, key, what):
+    """Diagnostics are recorded as ``ctrl.<name>`` beside the commands (``ctrl.elevator_rad``,
+    ``ctrl.stabilizer_rad``, ``ctrl.epr``): distinct identifiers, none a command's column (a
+    diagnostic named ``epr`` would be a second ``ctrl.epr``, a table that cannot be written)."""
+    if not all(n.isidentifier() for n in names) or len(set(names)) != len(names):
+        raise ScenarioError(source, key, f"{what} must be distinct identifiers; got {list(names)}")
+    taken = [n for n in names if n in COMMAND_COLUMNS]
+    if taken:
+        raise ScenarioError(
+            source,
+            key,
+            f"{what} names {taken[0]!r}, the recorded column of a command (ctrl.{taken[0]}); "
+            f"choose another name (taken: {', '.join(COMMAND_COLUMNS)})",
+        )

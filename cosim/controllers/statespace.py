@@ -186,9 +186,10 @@ class NonlinearController:
 
     @classmethod
     def from_spec(cls, spec, trim, rate_hz):
-        from cosim.infra.user_code import load_object
+        from cosim.config.controller_specs import loaded_system
 
-        system = load_object(spec.nonlinear, spec.source_dir, spec.nonlinear, "controller.system")()
+        # The system the scenario's load returned (its function is not called a second time).
+        system = loaded_system(spec.nonlinear, spec.source_dir)
         order = tuple(list(spec.outputs).index(name) for name in COMMAND_NAMES)
         inner = cls(
             rate_hz=int(rate_hz),
@@ -204,28 +205,54 @@ class NonlinearController:
 
 
 class _NonlinearContext:
+    """One flight of a user's nonlinear system. Whatever its update or output function raises,
+    and an output or next state of the wrong length or not of real numbers, is a
+    :class:`~cosim.infra.errors.ControllerFailure`: the flight fails with its data kept."""
+
     __slots__ = ("ctrl", "x", "dt")
 
     def __init__(self, ctrl):
         self.ctrl, self.x, self.dt = ctrl, ctrl.x0.copy(), 1.0 / ctrl.rate_hz
 
     def step(self, t_s, inputs):
+        sys_, u, x = self.ctrl.system, np.asarray(inputs, dtype=float), self.x
+        y = _vector(lambda: sys_.output(t_s, x, u), 3, "output")
+        if sys_.isdtime(strict=True):
+            self.x = _vector(lambda: sys_.dynamics(t_s, x, u), x.size, "update")
+        elif x.size:
+            self.x = _vector(lambda: self._integrate(sys_, t_s, x, u), x.size, "update")
+        return [float(y[i]) for i in self.ctrl.order]
+
+    def _integrate(self, sys_, t_s, x, u):
         from scipy.integrate import solve_ivp
 
-        sys_, u, x = self.ctrl.system, np.asarray(inputs, dtype=float), self.x
-        y = np.asarray(sys_.output(t_s, x, u), dtype=float).reshape(-1)
-        if sys_.isdtime(strict=True):
-            self.x = np.asarray(sys_.dynamics(t_s, x, u), dtype=float).reshape(-1)
-        elif x.size:
-            sol = solve_ivp(
-                lambda t, xx: sys_.dynamics(t, xx, u),
-                (t_s, t_s + self.dt),
-                x,
-                rtol=1e-8,
-                atol=1e-10,
-            )
-            self.x = sol.y[:, -1]
-        return [float(y[i]) for i in self.ctrl.order]
+        sol = solve_ivp(
+            lambda t, xx: sys_.dynamics(t, xx, u),
+            (t_s, t_s + self.dt),
+            x,
+            rtol=1e-8,
+            atol=1e-10,
+        )
+        if not sol.success:
+            raise ValueError(f"the integration failed: {sol.message}")
+        return sol.y[:, -1]
 
     def close(self):
         """Nothing to release."""
+
+
+def _vector(call, size, what):
+    """``call()`` (a user's system function) as a float vector of ``size`` entries."""
+    from cosim.infra.errors import ControllerFailure
+
+    try:
+        value = np.asarray(call(), dtype=float).reshape(-1)
+    except Exception as exc:  # a user's function
+        raise ControllerFailure(
+            f"the system's {what} function raised {type(exc).__name__}: {exc}"
+        ) from None
+    if value.size != size:
+        raise ControllerFailure(
+            f"the system's {what} function returned {value.size} values, not {size}"
+        )
+    return value
