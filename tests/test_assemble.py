@@ -10,7 +10,7 @@ import pytest
 from cosim.config.scenario import load_scenario
 from cosim.infra.errors import ScenarioError
 from cosim.runs.assemble import assemble
-from cosim.runs.runner import fly_scenario
+from cosim.runs.runner import fly_in_process
 from cosim.sim.loop import _RowLayout, measured_signals, recorded_widths
 
 BASE = """
@@ -118,7 +118,9 @@ def test_a_users_class_is_loaded_and_constructed_once_for_the_three_flights(tmp_
     scenario = load_scenario(path)  # values only: the class is not imported at load
     assert "counting_laws" not in sys.modules
     try:
-        flown = fly_scenario(scenario, progress=False)
+        # In this process, so the constructions are counted here (a user's class flies in a
+        # forked child otherwise: cosim.runs.contained).
+        flown = fly_in_process(scenario, progress=False)
         assert flown.outcome.status == "ok"
         assert sys.modules["counting_laws"].CONSTRUCTED == [120]
     finally:

@@ -944,7 +944,7 @@ def test_an_fmu_failing_mid_flight_on_the_airframe_fails_the_run_keeps_the_data_
     its message, the rows before it kept and the instance freed."""
     from cosim.config.scenario import load_scenario
     from cosim.infra.outcomes import RunStatus
-    from cosim.runs.runner import fly_scenario
+    from cosim.runs.runner import fly_in_process
 
     path = tmp_path / "fmu_case.toml"
     path.write_text(f"""
@@ -973,7 +973,9 @@ fail_at = 1.0
         events("cosim_gain2").count("freed"),
         events("cosim_gain2").count("instantiate"),
     )
-    flown = fly_scenario(scenario, progress=False)
+    # In this process (an FMU flies in a forked child otherwise: cosim.runs.contained), so the
+    # instances it made are counted here.
+    flown = fly_in_process(scenario, progress=False)
     assert flown.outcome.status is RunStatus.FAILED
     assert "controller failure at t = 1.000 s: FMU" in flown.outcome.reason
     assert "commanded failure" in flown.outcome.reason

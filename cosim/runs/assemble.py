@@ -38,6 +38,30 @@ RUN_MEMORY_FRACTION = 0.5
 RUN_PROCESS_BYTES = 256 * 2**20
 
 
+#: What a flight imports on its first run: the flight's table (pandas), the controller's and the
+#: ZOH's expm (scipy.linalg), the airframe, faults, references, metrics, the design artifact.
+FLIGHT_MODULES = (
+    "pandas",
+    "scipy.linalg",
+    "cosim.analysis.metrics",
+    "cosim.config.scenario",
+    "cosim.design.artifact",
+    "cosim.plants.jsbsim_plant",
+    "cosim.runs.runner",
+    "cosim.sim.faults",
+    "cosim.sim.references",
+)
+
+
+def import_flight_code():
+    """Import :data:`FLIGHT_MODULES` (a worker at its start; a contained run before its fork, so
+    its children do not each import them again). Later calls cost a dict lookup each."""
+    import importlib
+
+    for name in FLIGHT_MODULES:
+        importlib.import_module(name)
+
+
 class Design(NamedTuple):
     """The design a scenario flies: ``arrays`` (matrices as numpy arrays, for the controller and the
     linear plants), ``json`` (its JSON form, ``design.json``) and ``source`` (an artifact path or

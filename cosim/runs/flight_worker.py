@@ -31,13 +31,6 @@ def setup_flight_worker():
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     os.close(devnull)
-    import pandas  # noqa: F401 - the flight's table; imported at a run's first table otherwise
-    import scipy.linalg  # noqa: F401 - the controller's and the ZOH's expm, at a run's first flight
+    from cosim.runs.assemble import import_flight_code
 
-    import cosim.analysis.metrics  # noqa: F401
-    import cosim.config.scenario  # noqa: F401
-    import cosim.design.artifact  # noqa: F401
-    import cosim.plants.jsbsim_plant  # noqa: F401
-    import cosim.runs.runner  # noqa: F401
-    import cosim.sim.faults  # noqa: F401
-    import cosim.sim.references  # noqa: F401
+    import_flight_code()

@@ -206,11 +206,17 @@ class _Airframe:
         return self.blocks.controller
 
 
-def _fly_airframe(plan, monitor, bar):
+def _fly_airframe(plan, monitor, bar, notify=None):
     """Trim the airframe, build and check its blocks (:meth:`FlightPlan.airframe_blocks`), fly it
-    with the faults and the lock-step linear prediction alongside."""
+    with the faults and the lock-step linear prediction alongside. ``notify(kind, value)``: a
+    contained run's child telling its parent the blocks, then the flight
+    (:mod:`cosim.runs.contained`)."""
     with plan.airframe() as plant:
         blocks = plan.airframe_blocks(plant)
+        if notify is not None:
+            from cosim.runs.contained import blocks_info
+
+            notify("blocks", blocks_info(plan, blocks))
         flight = plan.fly(
             plant,
             blocks.controller,
@@ -220,6 +226,8 @@ def _fly_airframe(plan, monitor, bar):
             monitor=monitor,
             progress=bar.flight("airframe"),
         )
+    if notify is not None:
+        notify("airframe", flight)
     return _Airframe(flight=flight, blocks=blocks)
 
 
@@ -285,14 +293,63 @@ def fly_scenario(scenario, progress=None, design=None, twins=None, plan=None):
         apply (before any flight starts).
     TrimError
         The airframe cannot be trimmed at the scenario's initial condition.
+
+    A controller that is user code (a class, an FMU, a nonlinear system function) is assembled and
+    flown in a forked child process (:mod:`cosim.runs.contained`), so the code ending its process
+    is a failed run, not the caller's end; the paper's law and a linear system fly here.
     """
+    from cosim.runs import contained
+
+    if contained.applies(scenario):
+        flown = contained.fly_scenario(
+            scenario,
+            lambda notify: fly_in_process(scenario, progress, design, twins, plan, notify),
+            keep_twin=None if twins is None else lambda entry: twins.put(*entry),
+        )
+        return _lost_flight(flown) if isinstance(flown, contained.Lost) else flown
+    return fly_in_process(scenario, progress, design, twins, plan)
+
+
+def _lost_flight(lost):
+    """The failed ScenarioFlight of a contained run whose process ended mid-run
+    (:class:`cosim.runs.contained.Lost`): the airframe's rows kept, the twins not flown (their
+    columns NaN, their outcomes saying why)."""
+    info, table = lost.info, lost.table
+    not_flown = Outcome(RunStatus.FAILED, f"not flown: the run's process ended ({lost.how})", 0.0)
+    nan = np.full(len(table), np.nan)
+    for prefix in ("nominal", "linear_cl"):
+        for name in TWIN_SIGNALS:
+            if name != "sigma" or "ctrl.sigma" in table:
+                table[f"{prefix}.{name}"] = nan
+        for surface in SURFACES:
+            table[f"{prefix}.cmd_{surface}_rad"] = nan
+    return ScenarioFlight(
+        table=table,
+        outcome=lost.outcome,
+        twins={"nominal": not_flown, "linear_cl": not_flown},
+        trim=info["trim"],
+        trim_twin=info["trim"],
+        twin_reused=False,
+        design=info["design_json"],
+        design_source=info["design_source"],
+        airframe_info=info["airframe_info"],
+        linear_info=info["linear_info"],
+        surface_limits=info["surface_limits"],
+        monitor=Monitor(),
+        controller=info["controller"],
+    )
+
+
+def fly_in_process(scenario, progress=None, design=None, twins=None, plan=None, notify=None):
+    """:func:`fly_scenario` in this process, whatever the controller (``notify``: a contained
+    run's child reporting to its parent; a test that counts what this process did)."""
     plan = assemble(scenario, design) if plan is None else plan
     if progress is None:
         progress = interactive()
     bar = Progress(bool(progress), 3 * scenario.duration_s, plan.ctrl_rate_hz)
     monitor = Monitor()
     try:
-        airframe = _fly_airframe(plan, monitor, bar)
+        airframe = _fly_airframe(plan, monitor, bar, notify)
         key = twin_key(scenario, plan.design.json) if twins is not None else None
         cached = twins.get(key) if twins is not None else None
         if cached is not None:
@@ -301,6 +358,8 @@ def fly_scenario(scenario, progress=None, design=None, twins=None, plan=None):
             trim_twin, nominal = _fly_twin(plan, airframe, monitor, bar)
             if twins is not None:
                 twins.put(key, trim_twin, nominal)
+                if notify is not None:  # a contained child: the parent's cache keeps it
+                    notify("twin", (key, trim_twin, nominal))
         linear_cl, linear_info = _fly_linear_twin(plan, airframe, monitor, bar)
     finally:
         bar.close()

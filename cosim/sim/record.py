@@ -10,6 +10,11 @@ recording never allocates. Internal groups (``internal=True``) are working colum
 
 import numpy as np
 
+#: Where the next :meth:`Recorder.allocate` takes its array from: None (always, but in the forked
+#: child of a contained run) a private one; there a function of the recorder that returns one in
+#: shared memory, so the rows outlive a child that user code kills (:mod:`cosim.runs.contained`).
+shared_rows = None
+
 
 class Recorder:
     """Rows of float64 samples with named columns.
@@ -49,7 +54,10 @@ class Recorder:
 
     def allocate(self):
         """Allocate the array (NaN-filled) once all groups are declared."""
-        self.data = np.full((self.n_rows, len(self.columns)), np.nan)
+        if shared_rows is None:
+            self.data = np.full((self.n_rows, len(self.columns)), np.nan)
+        else:
+            self.data = shared_rows(self)
         return self.data
 
     def staging_row(self, lead=0):
