@@ -126,9 +126,9 @@ def main(argv=None):
         )
         return 1
     except BrokenPipeError:
-        # The reader closed the pipe (``cosim schema scenario | head``): what it wanted it has.
-        # Point stdout at /dev/null so the interpreter's final flush does not raise a second time.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        # A closed pipe met outside the guard below (which goes on, output dropped): what the
+        # reader wanted it has. Point stdout at /dev/null so the final flush does not raise again.
+        _stdout_to_devnull()
         return 0
     except StdoutError as exc:
         # Standard output cannot be written (``> /dev/full``, an I/O error): what was asked for is
@@ -144,9 +144,19 @@ class StdoutError(Exception):
     """A write to standard output failed (not a closed pipe: that is :class:`BrokenPipeError`)."""
 
 
+def _stdout_to_devnull():
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.__stdout__.fileno())
+    os.close(devnull)
+
+
 class _GuardedStdout:
     """Standard output whose write and flush failures are :class:`StdoutError`, so they are told
-    apart from a command's other OSErrors."""
+    apart from a command's other OSErrors.
+
+    A reader that closes the pipe (``cosim run x.toml | head -1``) takes what it read; the command
+    goes on to its end with the rest of its output dropped, so its exit status is still its verdict
+    (a failed run piped into ``head`` once exited 0)."""
 
     def __init__(self, stream):
         self._stream = stream
@@ -155,7 +165,8 @@ class _GuardedStdout:
         try:
             return method(*args)
         except BrokenPipeError:
-            raise
+            _stdout_to_devnull()
+            return method(*args)  # into the null device now: the reader has gone
         except OSError as exc:
             raise StdoutError(exc.strerror or str(exc)) from None
 

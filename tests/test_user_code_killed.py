@@ -57,9 +57,9 @@ def _scenario(folder, name, what, duration_s=1.0):
     return folder / f"{name}.toml"
 
 
-def _failed_with_rows(run_dir, how):
-    """The run folder of a run whose process the controller ended at 0.5 s: failed, the reason
-    saying how, the 60 rows before kept."""
+def _failed_with_rows(run_dir, how, killed=True):
+    """The run folder of a run whose controller ended it at 0.5 s (``killed``: its process):
+    failed, the reason saying how, the 60 rows before kept (and the twins never flown)."""
     manifest = json.loads((run_dir / "manifest.json").read_text(encoding="utf-8"))
     flight = manifest["flights"]["airframe"]
     assert flight["status"] == "failed", flight
@@ -67,7 +67,7 @@ def _failed_with_rows(run_dir, how):
     table = pd.read_parquet(run_dir / "timeseries.parquet")
     assert len(table) == 60
     assert table["plant.vtas_mps"].notna().all()  # real rows, not padding
-    assert table["nominal.vtas_mps"].isna().all()  # the twins were never flown
+    assert table["nominal.vtas_mps"].isna().all() == killed  # a killed run's twins never flew
     return manifest
 
 
@@ -204,3 +204,27 @@ def test_a_campaign_records_each_killed_or_exiting_run_as_failed_with_its_rows(t
         table = pd.read_parquet(tmp_path / "out" / "runs" / row["run_id"] / "timeseries.parquet")
         assert len(table) == 60
     assert list(tmp.iterdir()) == []
+
+
+def test_a_failed_run_whose_reader_closed_the_pipe_still_exits_1(tmp_path):
+    """``cosim run s.toml | head -0``: the reader has gone before the summary is printed; the
+    command drops its output and still exits with its verdict (it once exited 0)."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "law.py").write_text(LAW, encoding="utf-8")
+    _scenario(tmp_path, "s", "exit")  # sys.exit(0) at 0.5 s: a failed run, exit 1 without a pipe
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "run", "s.toml", "--out", "out", "--no-report"],
+        cwd=tmp_path,
+        env={**os.environ, "TMPDIR": str(tmp_path)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    proc.stdout.close()  # the reader goes before anything is written
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 1, err
+    assert "Traceback" not in err
+    _failed_with_rows(tmp_path / "out", "SystemExit(0)", killed=False)
