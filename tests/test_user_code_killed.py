@@ -228,3 +228,47 @@ def test_a_failed_run_whose_reader_closed_the_pipe_still_exits_1(tmp_path):
     assert proc.wait(timeout=300) == 1, err
     assert "Traceback" not in err
     _failed_with_rows(tmp_path / "out", "SystemExit(0)", killed=False)
+
+
+EXITING_SLAVE = """
+import os
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class CosimExits(Fmi2Slave):
+    \"\"\"Holds the trim (zero deviations); os._exit(0) in its step from t = 0.5 s.\"\"\"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 0.0
+        self.y = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        if current_time >= 0.5:
+            os._exit(0)
+        return True
+"""
+
+
+def test_an_fmu_ending_its_process_is_a_failed_run_without_debris(tmp_path):
+    """``os._exit(0)`` in an FMU's step (it once made ``cosim run`` exit 0 and left its extraction
+    folder in the temporary directory for ever)."""
+    from fmu_builders import _build
+    from pythonfmu import FmuBuilder
+
+    fmu = _build(FmuBuilder, EXITING_SLAVE, tmp_path / "fmu", "cosim_exits")
+    (tmp_path / "s.toml").write_text(
+        '[scenario]\nname = "s"\nverifies = "an FMU ending its process"\nduration_s = 1.0\n'
+        f'[controller]\nkind = "fmu"\nfmu = "{fmu}"\n[controller.inputs]\nu = "vtas_mps"\n'
+        '[controller.outputs]\nelevator_cmd_rad = "y"\nstabilizer_cmd_rad = "y"\nepr_cmd = "y"\n',
+        encoding="utf-8",
+    )
+    tmp = tmp_path / "tmp"
+    proc = run_cli("run", "s.toml", "--out", "out", "--no-report", tmpdir=tmp, cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    _failed_with_rows(tmp_path / "out", "exit status 0")
+    assert list(tmp.iterdir()) == []  # the child's extraction folder went with it
