@@ -7,9 +7,10 @@ run`` exited 0 having written nothing). So :func:`fly_scenario` forks: the child
 scenario (the class constructed, the FMU loaded) and flies its three flights, and the parent, which
 runs no user code, reads what the child tells it and checks how it ended.
 
-Why a fork: it costs about a millisecond after the imports (copy-on-write; measured in the note of
-issue 24), the child inherits the scenario, design and caches without pickling them, and Linux
-has it. Only user-code kinds pay: the paper's law and the linear state-space kind run no user code
+Why a fork: it costs a few milliseconds after the imports (copy-on-write: 5-9 ms for fork, exit and
+wait of a ~200 MB harness process on a loaded 2-core machine; ~30 ms a run in all with the pickled
+results), the child inherits the scenario, design and caches without pickling them, and Linux has
+it. Only user-code kinds pay: the paper's law and the linear state-space kind run no user code
 during a flight and fly in the caller's process exactly as before. A Dask worker's task thread
 does not fork (a fork from one thread of a many-threaded process is unsafe); there a killed worker
 is the scheduler's loss (:mod:`cosim.infra.executors`).
