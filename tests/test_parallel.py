@@ -126,3 +126,31 @@ def test_closing_early_stops_the_workers():
             return
         time.sleep(0.05)
     raise AssertionError(f"worker {pid} still exists 10 s after the stream was closed")
+
+
+def test_no_keyboard_interrupt_is_a_signal_off_the_main_thread_or_where_sigint_is_ignored():
+    """cosim.infra.interrupts: Python raises a signal's KeyboardInterrupt in the main thread only
+    (a Dask worker's task threads never see one), and nowhere SIGINT is ignored (a pool worker, a
+    contained run's child): there every KeyboardInterrupt is user code's."""
+    import threading
+
+    from cosim.infra import interrupts
+
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(interrupts.signalled(KeyboardInterrupt())))
+    thread.start()
+    thread.join()
+    assert seen == [False]
+    saved = signal.getsignal(signal.SIGINT)
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        interrupts.install()
+        assert interrupts.signalled(interrupts.SignalInterrupt())
+        assert not interrupts.signalled(KeyboardInterrupt())
+        interrupts.install_worker()
+        assert not interrupts.signalled(interrupts.SignalInterrupt())
+        assert interrupts.raised_by_code(SystemExit(0)) and not interrupts.raised_by_code(
+            ValueError()
+        )
+    finally:
+        signal.signal(signal.SIGINT, saved)
