@@ -190,9 +190,10 @@ class NonlinearController:
 
     @classmethod
     def from_spec(cls, spec, trim, rate_hz):
-        from cosim.infra.user_code import load_object
+        from cosim.config.controller_specs import loaded_system
 
-        system = load_object(spec.nonlinear, spec.source_dir, spec.nonlinear, "controller.system")()
+        # The system the scenario's load returned (its function is not called a second time).
+        system = loaded_system(spec.nonlinear, spec.source_dir)
         order = tuple(list(spec.outputs).index(name) for name in COMMAND_NAMES)
         inner = cls(
             rate_hz=int(rate_hz),
@@ -209,6 +210,11 @@ class NonlinearController:
 
 
 class _NonlinearContext:
+    """One flight of a user's nonlinear system. Whatever its update or output function raises,
+    an output or next state of the wrong length or not of real numbers, a failed integration and
+    a period past the step limit are a :class:`~cosim.infra.errors.ControllerFailure`: the flight
+    fails with its data kept."""
+
     __slots__ = ("ctrl", "x", "dt", "name")
 
     def __init__(self, ctrl):
@@ -218,18 +224,18 @@ class _NonlinearContext:
     def step(self, t_s, inputs):
         sys_, u, x = self.ctrl.system, np.asarray(inputs, dtype=float), self.x
         try:
-            y = np.asarray(sys_.output(t_s, x, u), dtype=float).reshape(-1)
+            y = _vector(lambda: sys_.output(t_s, x, u), 3, "output")
             if sys_.isdtime(strict=True):
-                self.x = np.asarray(sys_.dynamics(t_s, x, u), dtype=float).reshape(-1)
+                self.x = _vector(lambda: sys_.dynamics(t_s, x, u), x.size, "update")
             elif x.size:
-                self.x = _integrate(lambda t, xx: sys_.dynamics(t, xx, u), t_s, self.dt, x)
-            return [float(y[i]) for i in self.ctrl.order]
+                self.x = _vector(
+                    lambda: _integrate(lambda t, xx: sys_.dynamics(t, xx, u), t_s, self.dt, x),
+                    x.size,
+                    "update",
+                )
         except ControllerFailure as exc:
             raise ControllerFailure(f"system {self.name}: {exc}") from None
-        except Exception as exc:  # a user's system: a failed flight, its data kept
-            raise ControllerFailure(
-                f"system {self.name} raised {type(exc).__name__}: {exc}"
-            ) from None
+        return [float(y[i]) for i in self.ctrl.order]
 
     def close(self):
         """Nothing to release."""
@@ -272,3 +278,20 @@ def _integrate(fun, t0, dt, x):
     if solver.status == "failed":
         raise ControllerFailure(f"RK45 failed at t = {solver.t:.6g} s: {message}")
     return solver.y
+
+
+def _vector(call, size, what):
+    """``call()`` (a user's system function) as a float vector of ``size`` entries."""
+    try:
+        value = np.asarray(call(), dtype=float).reshape(-1)
+    except ControllerFailure:  # the integration's own reasons (step limit, failure)
+        raise
+    except Exception as exc:  # a user's function
+        raise ControllerFailure(
+            f"the system's {what} function raised {type(exc).__name__}: {exc}"
+        ) from None
+    if value.size != size:
+        raise ControllerFailure(
+            f"the system's {what} function returned {value.size} values, not {size}"
+        )
+    return value

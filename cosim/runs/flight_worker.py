@@ -34,12 +34,6 @@ def setup_flight_worker():
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     os.close(devnull)
-    import pyarrow.parquet  # noqa: F401 - a kept run's time series
+    from cosim.runs.assemble import import_flight_code
 
-    import cosim.analysis.metrics  # noqa: F401
-    import cosim.config.scenario  # noqa: F401
-    import cosim.design.artifact  # noqa: F401
-    import cosim.plants.jsbsim_plant  # noqa: F401
-    import cosim.runs.runner  # noqa: F401
-    import cosim.sim.faults  # noqa: F401
-    import cosim.sim.references  # noqa: F401
+    import_flight_code()
