@@ -29,11 +29,10 @@ reading a cached design costs milliseconds, building one 0.1-1 s plus their 1-3 
 import functools
 import hashlib
 import json
-import os
 from importlib import metadata
-from pathlib import Path
 
 from cosim import PROJECT_ROOT
+from cosim.infra.cache_folder import cache_dir, enabled  # noqa: F401 - this module's API too
 
 #: Bump when the entry's layout changes (entries of another format are ignored).
 FORMAT = 1
@@ -42,17 +41,6 @@ NUMERIC_PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "scs", "control")
 #: The code a design is computed by, relative to the checkout.
 CODE_FOLDERS = ("cosim/design", "cosim/infra")
 CODE_FILES = ("cosim/config/design_models.py",)
-
-
-def cache_dir():
-    """The folder of the cached designs (``COSIM_CACHE_DIR`` or ``.cache/cosim/designs``)."""
-    named = os.environ.get("COSIM_CACHE_DIR")
-    return Path(named) if named else PROJECT_ROOT / ".cache" / "cosim" / "designs"
-
-
-def enabled():
-    """False when ``COSIM_DESIGN_CACHE`` is ``off`` (or ``0``, ``no``)."""
-    return os.environ.get("COSIM_DESIGN_CACHE", "on").strip().lower() not in ("off", "0", "no")
 
 
 @functools.lru_cache(maxsize=1)

@@ -75,9 +75,9 @@ def _processor():
 
 def _path(a, b, dt_s):
     """The cache entry of one discretization, or None when the cache is off."""
-    from cosim.design import cache
+    from cosim.infra import cache_folder
 
-    if not cache.enabled():
+    if not cache_folder.enabled():
         return None
     import scipy  # the package's version alone (its linear algebra is not imported)
 
@@ -87,7 +87,7 @@ def _path(a, b, dt_s):
         digest.update(b"\0")
     for array in (a, b, np.float64(dt_s)):
         digest.update(np.ascontiguousarray(array, dtype="<f8").tobytes())
-    return cache.cache_dir() / "zoh" / f"{digest.hexdigest()}.npy"
+    return cache_folder.cache_dir() / "zoh" / f"{digest.hexdigest()}.npy"
 
 
 def _cached(a, b, dt_s):

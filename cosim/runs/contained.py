@@ -50,6 +50,7 @@ import numpy as np
 
 from cosim.infra.errors import ScenarioError
 from cosim.infra.outcomes import Outcome, RunStatus
+from cosim.sim.flight_table import FlightTable
 
 _LENGTH = struct.Struct("<Q")
 #: Who ends a child mid-flight: it runs nothing but the flights and the controller's code.
@@ -256,7 +257,7 @@ class Lost:
     ----------
     info : dict
         The airframe flight's blocks as the child reported them (:func:`blocks_info`).
-    table : pandas.DataFrame
+    table : cosim.sim.flight_table.FlightTable
         The airframe flight's table: the whole flight when it had ended (then the twins were being
         flown), else the rows recorded before the child died, its ``linear.*`` columns NaN.
     outcome : Outcome
@@ -284,7 +285,9 @@ def _lost(scenario, messages, rows_fd, how):
         )
     airframe = messages.get("airframe")
     if airframe is not None:
-        table, stop = airframe.table.copy(), airframe.stop_time_s
+        data = airframe.data
+        table = FlightTable.from_columns({c: np.array(data[c]) for c in data.columns})
+        stop = airframe.stop_time_s
         reason = (
             f"the airframe flight flew to t = {stop:.3f} s ({airframe.status.value}); then the "
             f"process flying the twins ended ({how}): {_WHO}"
@@ -292,7 +295,7 @@ def _lost(scenario, messages, rows_fd, how):
     else:
         table = _rows_table(info, messages.get("rows"), rows_fd)
         n = len(table)
-        stop = float(table["time_s"].iloc[-1]) if n else 0.0
+        stop = float(table["time_s"][-1]) if n else 0.0
         reason = (
             f"the process flying it ended ({how}) during the tick at t = "
             f"{n / info['ctrl_rate_hz']:.3f} s: {_WHO}; the {n} rows "
@@ -327,8 +330,6 @@ def _rows_table(info, layout, rows_fd):
     """The rows the child's airframe flight recorded before it died, as the flight's table would
     have them (time, reference, the recorded groups, the aliases of unrecorded ones), the
     lock-step ``linear.*`` columns NaN."""
-    import pandas as pd
-
     from cosim.config.names import COMMAND_COLUMNS, LINEAR_NAMES
 
     columns = [] if layout is None else layout["columns"]
@@ -357,4 +358,4 @@ def _rows_table(info, layout, rows_fd):
                 out[name] = values > 0.5 if name in bools else values
     for name in LINEAR_NAMES:
         out[f"linear.{name}"] = np.full(n, np.nan)
-    return pd.DataFrame(out)
+    return FlightTable.from_columns(out)

@@ -332,7 +332,7 @@ def _lost_flight(lost):
         for surface in SURFACES:
             table[f"{prefix}.cmd_{surface}_rad"] = nan
     return ScenarioFlight(
-        table=table,
+        data=table,
         outcome=lost.outcome,
         twins={"nominal": not_flown, "linear_cl": not_flown},
         trim=info["trim"],

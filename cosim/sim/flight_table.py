@@ -41,6 +41,22 @@ class FlightTable:
         self._columns = {name: columns[name] for name in order}
         self._rows = int(values.shape[0])
 
+    @classmethod
+    def from_columns(cls, columns):
+        """A table of ``columns`` (name -> 1-D values, in order): the float64 ones as the block,
+        the others inserted at their places (a table rebuilt from recorded rows)."""
+        names, floats, inserts = [], [], []
+        for position, (name, values) in enumerate(columns.items()):
+            values = np.asarray(values)
+            if values.dtype == np.float64:
+                names.append(name)
+                floats.append(values)
+            else:
+                inserts.append((position, name, values))
+        rows = len(next(iter(columns.values()))) if columns else 0
+        block = np.column_stack(floats) if floats else np.empty((rows, 0))
+        return cls(names, block.reshape(rows, len(names)), inserts)
+
     @property
     def columns(self):
         """The column names, in order (a tuple)."""
