@@ -1,8 +1,9 @@
 """``python -m cosim bench --quick``: every measurement runs and gives a finite positive figure.
 
 No timed assertion (the machine is shared): only that the figures exist, are finite and positive,
-and are written with the machine's description. Budget: under 60 s (the quick mode flies 51 s
-scenarios, a 4-run campaign of 12 s flights twice, and a 51 s run in a child process).
+and are written with the machine's description. Budget: under 60 s (the quick mode flies 20 s
+scenarios with their first FPA step only, a 4-run campaign of 12 s flights twice, and a 20 s run
+in a child process).
 """
 
 import json

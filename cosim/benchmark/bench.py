@@ -2,8 +2,8 @@
 
 Every function returns a dict of figures (and what was measured); none asserts anything about speed
 (the machine is shared, so timings belong here and not in tests). ``quick=True`` shrinks every
-measurement (2 s of bare stepping, 51 s flights, one design, a 4-run campaign of 12 s flights) so
-the functions can be exercised in tests; its figures are rough.
+measurement (2 s of bare stepping, 20 s flights with the first FPA step, one design, a 4-run
+campaign of 12 s flights) so the functions can be exercised in tests; its figures are rough.
 
 Figures, all on the project's airframe at 120 Hz:
 
@@ -48,17 +48,25 @@ CAMPAIGN = PROJECT_ROOT / "campaigns" / "runaway_envelope.toml"
 #: are in the details, so a figure from a shortened flight is visible as such.
 SCENARIO_OVERRIDES = {}
 RATE_HZ = 120
-#: Shortest stab_runaway the scenario accepts: its last FPA step is at 50 s and must lie inside the
-# run.
-QUICK_DURATION_S = 51.0
+#: ``--quick`` flights (s): long enough for stab_runaway's runaway at 15 s, flown with the first of
+#: its FPA steps only (:data:`QUICK_REFERENCE`; a step past the end is bad input). The quick mode
+#: checks that every measurement runs, not what it measures.
+QUICK_DURATION_S = 20.0
+#: The scenarios' first FPA step (3 deg at 5 s), the only one inside a quick flight.
+QUICK_REFERENCE = [{"time_s": 5.0, "fpa_deg": 3.0}]
+#: The same as a ``--set`` argument of ``cosim run``.
+QUICK_REFERENCE_SET = "reference.fpa=[{time_s = 5.0, fpa_deg = 3.0}]"
 
 
 def _scenario(duration_s=None, extra_overrides=None):
+    """stab_runaway as shipped, or flown for ``duration_s`` (a quick flight: its first FPA step
+    only)."""
     from cosim.config.scenario import load_scenario
 
     overrides = {**SCENARIO_OVERRIDES, **dict(extra_overrides or {})}
     if duration_s is not None:
         overrides["scenario.duration_s"] = float(duration_s)
+        overrides["reference.fpa"] = QUICK_REFERENCE
     return load_scenario(SCENARIO, overrides=overrides or None)
 
 
@@ -172,6 +180,7 @@ def run_process(quick=False, repeats=5):
         base = [sys.executable, "-m", "cosim", "run", str(SCENARIO)]
         if quick:
             base += ["--set", f"scenario.duration_s={QUICK_DURATION_S}"]
+            base += ["--set", QUICK_REFERENCE_SET]
         without = base + ["--no-report", "--out", os.path.join(tmp, "plain")]
         with_report = base + ["--out", os.path.join(tmp, "report")]
         _timed_process(without, env)
@@ -383,7 +392,10 @@ _RSS_CHILD = """
 import json, resource, sys, tempfile
 from cosim.runs.runner import run_scenario
 from cosim.config.scenario import load_scenario
-sc = load_scenario(sys.argv[2], overrides={"scenario.duration_s": float(sys.argv[1])})
+overrides = {"scenario.duration_s": float(sys.argv[1])}
+if len(sys.argv) > 3:
+    overrides["reference.fpa"] = json.loads(sys.argv[3])
+sc = load_scenario(sys.argv[2], overrides=overrides)
 with tempfile.TemporaryDirectory(prefix="cosim_bench_rss_") as tmp:
     result = run_scenario(sc, tmp + "/run", progress=False, write_report=False)
 # Linux reports ru_maxrss in KiB.
@@ -406,7 +418,8 @@ def peak_rss_mb(quick=False, duration_s=600.0, scenario=RSS_SCENARIO):
         [str(PROJECT_ROOT)] + [p for p in [env.get("PYTHONPATH")] if p]
     )
     proc = subprocess.run(
-        [sys.executable, "-c", _RSS_CHILD, str(duration), str(scenario)],
+        [sys.executable, "-c", _RSS_CHILD, str(duration), str(scenario)]
+        + ([json.dumps(QUICK_REFERENCE)] if quick else []),
         cwd=PROJECT_ROOT,
         env=env,
         capture_output=True,

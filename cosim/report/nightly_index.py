@@ -9,6 +9,7 @@ and trend plots of every metric over the complete nights of the history.
 """
 
 import html
+import io
 import math
 from collections import defaultdict
 
@@ -224,23 +225,55 @@ def _trend_colours(trends):
     return {name: matplotlib.colors.to_hex(cmap(i % cmap.N)) for i, name in enumerate(names)}
 
 
+#: A trend plot's size (in) and resolution (dpi), and its margins (in): fixed, so each plot is
+#: drawn once (a "tight" bounding box drew each twice to measure it).
+TREND_SIZE_IN, TREND_DPI = (4.2, 2.6), 80
+TREND_MARGINS_IN = {"left": 0.55, "right": 0.12, "bottom": 0.4, "top": 0.25}
+
+
 def _trend_figures(trends, colours):
-    """One figure per metric: its value over the complete nights, a line per scenario."""
+    """One plot per metric: its value over the complete nights, a line per scenario.
+
+    A night has one plot per recorded metric (~60), so they are drawn on one figure and axes
+    reused from plot to plot (new lines, title and limits each time) rather than built anew: the
+    axes, their ticks and the layout are made once (issue 22: 4.7 -> 1.9 s for 61 plots)."""
+    from matplotlib.ticker import MaxNLocator
+
     series = defaultdict(lambda: defaultdict(list))
     for row in trends:
         if row["value"] is not None:
             series[row["metric"]][row["name"]].append((row["night_id"], row["value"]))
+    if not series:
+        return []
+    fig, ax = plt.subplots(figsize=TREND_SIZE_IN)
+    width, height = TREND_SIZE_IN
+    m = TREND_MARGINS_IN
+    fig.subplots_adjust(
+        left=m["left"] / width,
+        right=1 - m["right"] / width,
+        bottom=m["bottom"] / height,
+        top=1 - m["top"] / height,
+    )
+    ax.set_xlabel("night", fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
     figures = []
-    for metric in sorted(series):
-        fig, ax = plt.subplots(figsize=(4.2, 2.6))
-        for name, points in sorted(series[metric].items()):
-            xs, ys = zip(*points)
-            ax.plot(xs, ys, "o-", ms=3, lw=1, color=colours[name], label=name)
-        ax.set_title(metric, fontsize=8)
-        ax.set_xlabel("night", fontsize=7)
-        ax.tick_params(labelsize=6)
-        ax.xaxis.get_major_locator().set_params(integer=True)
-        figures.append(img_tag(png_bytes(fig, dpi=80), f"trend of {metric}"))
+    try:
+        for metric in sorted(series):
+            for line in list(ax.lines):
+                line.remove()
+            for name, points in sorted(series[metric].items()):
+                xs, ys = zip(*points)
+                ax.plot(xs, ys, "o-", ms=3, lw=1, color=colours[name], label=name)
+            ax.set_title(metric, fontsize=8)
+            ax.relim()
+            ax.autoscale_view()
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=TREND_DPI, pil_kwargs={"compress_level": 1})
+            figures.append(img_tag(buf.getvalue(), f"trend of {metric}"))
+    finally:
+        plt.close(fig)
     return figures
 
 
