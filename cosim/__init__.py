@@ -13,7 +13,8 @@ from pathlib import Path
 # idle OpenBLAS helper thread keeps spinning after a threaded call (e.g. scipy's expm), burning a
 # core beside the stepping loop: on the 2-core machine the loop's wall ratio to bare JSBSim went
 # 0.31 -> 0.44 with one thread (benchmarks/README.md). setdefault: a user's own setting wins, and
-# spawned worker processes inherit the environment. No effect if numpy was imported before cosim.
+# worker processes inherit it (forked ones the loaded library itself). No effect if numpy was
+# imported before cosim.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 del _var

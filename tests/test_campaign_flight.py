@@ -30,7 +30,6 @@ DURATION_S = 6.0  # long enough for a runaway started at 1-3 s to move the stabi
 CRASH_AT = {"faults[0].rate_deg_s": 1.0, "faults[0].start_s": 1.0}
 #: What building a design imports; a campaign worker flies the design its parent built, without
 # these.
-DESIGN_CODE = ("cvxpy", "control", "cosim.design.pipeline")
 
 
 def crashing_flight(task):
@@ -40,10 +39,20 @@ def crashing_flight(task):
     return execute_run(task)
 
 
-def flight_noting_imports(task):
-    """The real run; its row also names the design-code modules its worker process has imported."""
-    row = execute_run(task)
-    row["design_code_imported"] = ",".join(m for m in DESIGN_CODE if m in sys.modules)
+def flight_noting_design_loads(task):
+    """The real run; its row also counts the designs its worker loaded or built itself
+    (``assemble.load_design`` calls): none when it flies the design the parent sent. Workers
+    fork from the parent, so what modules they hold says nothing of what they did."""
+    from cosim.runs import assemble
+
+    loads = []
+    real = assemble.load_design
+    assemble.load_design = lambda scenario: loads.append(scenario) or real(scenario)
+    try:
+        row = execute_run(task)
+    finally:
+        assemble.load_design = real
+    row["designs_loaded_in_worker"] = len(loads)
     return row
 
 
@@ -118,10 +127,10 @@ def test_workers_fly_the_design_built_once_in_the_parent(local_result, tmp_path)
         workers=1,
         progress=False,
         write_report=False,
-        run_fn=flight_noting_imports,
+        run_fn=flight_noting_design_loads,
     )
-    assert list(result.table["design_code_imported"]) == [""] * 4
-    rows = without_execution_columns(result.table).drop(columns=["design_code_imported"])
+    assert list(result.table["designs_loaded_in_worker"]) == [0] * 4
+    rows = without_execution_columns(result.table).drop(columns=["designs_loaded_in_worker"])
     pd.testing.assert_frame_equal(
         rows, without_execution_columns(reference.table), check_exact=True
     )

@@ -135,7 +135,8 @@ def main(args):
             if value is not None:
                 raise InputError(option, "", "applies to --law ism_uio only, not to the LQR servo")
         out = Path(os.path.abspath(args.out if args.out is not None else DEFAULT_LQR_OUT))
-        if out.suffix != ".toml":
+        # Before the design is built: a bad --out writes nothing (a folder is called one).
+        if out.suffix != ".toml" and not out.is_dir():
             # The statespace kind reads a system file by its suffix (.toml or .npz): TOML written
             # under another name would be refused when a scenario names it.
             raise InputError(
@@ -144,11 +145,10 @@ def main(args):
                 "the LQR servo is written as a statespace system file, TOML, which a scenario "
                 "reads by its .toml suffix: name a .toml file; nothing written",
             )
-        # Before the design is built: a bad --out writes nothing.
         check_output_file(out, kind="lqr", force=args.force)
         return _lqr(args, out)
     out = Path(os.path.abspath(args.out if args.out is not None else DEFAULT_OUT))
-    if out.suffix.lower() != ".json":
+    if out.suffix.lower() != ".json" and not out.is_dir():
         # The mirror of the LQR rule: JSON under a .toml name reads as a broken TOML file.
         raise InputError(
             out,

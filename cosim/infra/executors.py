@@ -1,4 +1,4 @@
-"""Where tasks execute: a local spawn process pool, or a Dask distributed cluster (campaign runs,
+"""Where tasks execute: a local process pool, or a Dask distributed cluster (campaign runs,
 explain's rungs, the night's scenarios, the validity sweep's points).
 
 Both stream :class:`cosim.infra.parallel.TaskOutcome` objects in completion order, and both report a
@@ -30,7 +30,7 @@ from cosim.infra.parallel import TaskOutcome, WorkerPool, pool_size
 
 
 class LocalExecutor:
-    """``workers`` spawned worker processes on this machine (default: one per core), each set up by
+    """``workers`` worker processes on this machine (default: one per core), each set up by
     ``initializer()`` when it starts (e.g. :func:`cosim.runs.flight_worker.setup_flight_worker`)."""
 
     def __init__(self, workers=None, initializer=None):

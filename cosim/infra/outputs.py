@@ -76,7 +76,9 @@ def _parse_temp(entry_name):
 
 
 def _writer_dead(host, pid):
-    """True only when the writer was on this host and no process has its pid any more."""
+    """True only when the writer was on this host and no process has its pid any more, or the
+    one that has it is a zombie (it has ended; only its exit status waits to be collected, which
+    an init that does not reap orphans never does: a killed run's forked child stays one)."""
     if host != _host_tag() or pid == os.getpid():
         return False
     try:
@@ -84,8 +86,17 @@ def _writer_dead(host, pid):
     except ProcessLookupError:
         return True
     except OSError:  # EPERM: a process with that pid exists
+        pass
+    return _zombie(pid)
+
+
+def _zombie(pid):
+    """True when ``pid`` is a zombie (Linux /proc; False where it cannot be told)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except (OSError, IndexError):
         return False
-    return False
 
 
 def clean_stale(parent, name=None, what=_TEMP_KINDS):

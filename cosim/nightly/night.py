@@ -1,7 +1,7 @@
 """One night: fly every scenario of a folder in parallel, judge, record, and write the index.
 
 Order of a night: load every scenario (bad input stops the night before anything is written), load
-the baseline, open the night in the history, fly the scenarios on spawned workers
+the baseline, open the night in the history, fly the scenarios on the worker pool
 (``cosim.infra.parallel``) and judge and record each as it finishes, close the night as complete,
 then write ``summary.json`` and ``index.html``. An exception or Ctrl-C midway closes the night as
 partial (its rows stay, marked), and the summary and index written then say so.
