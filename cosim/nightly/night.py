@@ -18,6 +18,7 @@ import os
 import sys
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -531,75 +532,84 @@ def run_night(
     from cosim.infra.executors import make_executor
 
     executor = make_executor(workers, scheduler)  # a bad scheduler address: nothing written yet
+    night = Night(
+        scenarios=scenarios,
+        scenario_dir=scenario_dir,
+        out_dir=out_dir,
+        run_dirs=run_dirs,
+        history_path=history_path,
+        baseline=baseline,
+        baseline_name=baseline_name,
+        accepted=accepted,
+        sweep=sweep,
+        sweep_path=sweep_path,
+        force=force,
+        explain_horizon_s=explain_horizon_s,
+        workers=workers,
+        scheduler=scheduler,
+        junit=junit,
+    )
     try:
-        return _fly_night(
-            scenarios,
-            scenario_dir,
-            out_dir,
-            run_dirs,
-            history_path,
-            baseline,
-            baseline_name,
-            accepted,
-            executor,
-            sweep,
-            sweep_path,
-            log,
-            force,
-            explain_horizon_s,
-            workers,
-            scheduler,
-            junit,
-        )
+        return _fly_night(night, executor, log)
     finally:
         executor.close()
 
 
-def _fly_night(
-    scenarios,
-    scenario_dir,
-    out_dir,
-    run_dirs,
-    history_path,
-    baseline,
-    baseline_name,
-    accepted,
-    executor,
-    sweep,
-    sweep_path,
-    log,
-    force,
-    explain_horizon_s,
-    workers,
-    scheduler,
-    junit,
-):
+@dataclass(frozen=True)
+class Night:
+    """A night as :func:`run_night` checked it before its first write: the scenarios
+    (``[(path, Scenario)]``) and where each run folder goes, the baseline (None: thresholds only)
+    and how the index names it (``accepted``), the history file, the sweep (and the scenario file it
+    sweeps), the output rules (``force``, ``junit``), the ladder's horizon (s) and where the flights
+    run (``workers``, ``scheduler``). The parameters are those of :func:`run_night`."""
+
+    scenarios: list
+    scenario_dir: Path
+    out_dir: Path
+    run_dirs: dict
+    history_path: Path
+    baseline: dict | None
+    baseline_name: str
+    accepted: list | None
+    sweep: dict | None
+    sweep_path: Path | None
+    force: bool
+    explain_horizon_s: float | None
+    workers: int | None
+    scheduler: str | None
+    junit: Path | None
+
+
+def _fly_night(night, executor, log):
     """The night from its first write: the history opened, the scenarios flown on ``executor`` and
     judged, the outputs written, the sweep flown (see :func:`run_night`)."""
+    out_dir, accepted, junit = night.out_dir, night.accepted, night.junit
     (out_dir / "runs").mkdir(parents=True, exist_ok=True)
     tasks = [
         {
             "path": str(path),
-            "run_dir": str(run_dirs[scenario.name]),
-            "force": force,
-            "explain_horizon_s": explain_horizon_s,
+            "run_dir": str(night.run_dirs[scenario.name]),
+            "force": night.force,
+            "explain_horizon_s": night.explain_horizon_s,
         }
-        for path, scenario in scenarios
+        for path, scenario in night.scenarios
     ]
-    with History(history_path) as history:
+    with History(night.history_path) as history:
         try:
             night_id = history.begin_night(
                 git_revision(),
                 package_versions(),
-                baseline=baseline_name if baseline else None,
-                scenario_dir=Path(scenario_dir).resolve(),
+                baseline=night.baseline_name if night.baseline else None,
+                scenario_dir=Path(night.scenario_dir).resolve(),
                 out_dir=out_dir.resolve(),
             )
             store = _NightHistory(history, night_id, log)
         except HistoryError as exc:  # failed since the check, before anything was flown
-            raise InputError(history_path, "", f"the history cannot be written: {exc}") from None
+            raise InputError(
+                night.history_path, "", f"the history cannot be written: {exc}"
+            ) from None
         entries = _fly_and_judge(
-            scenarios, tasks, baseline, out_dir, store, executor, log, accepted, junit
+            night.scenarios, tasks, night.baseline, out_dir, store, executor, log, accepted, junit
         )
         store.finish("complete")
         previous = store.call("previous_complete_night", night_id)
@@ -610,6 +620,7 @@ def _fly_night(
             entries,
         )
         summary = _write_outputs(out_dir, store, entries, changes, accepted=accepted, junit=junit)
+        sweep = night.sweep
         if sweep is None:
             return summary
         from cosim.runs.sweep import run_sweep
@@ -617,13 +628,13 @@ def _fly_night(
         # After the night's own outputs, so an interrupted sweep leaves the night's summary whole.
         print(f"validity sweep of {sweep['scenario']} over {sweep['key']}", file=log, flush=True)
         sweep_result = run_sweep(
-            sweep_path,
+            night.sweep_path,
             sweep["key"],
             sweep["amplitudes"],
             out_dir / "validity_sweep",
             bound_deg=sweep["bound_deg"],
-            workers=workers,
-            scheduler=scheduler,
+            workers=night.workers,
+            scheduler=night.scheduler,
         )
         return _write_outputs(
             out_dir, store, entries, changes, sweep_result, accepted=accepted, junit=junit
