@@ -173,6 +173,7 @@ def test_the_feed_through_is_what_the_flown_law_passes_from_the_airspeed(lqr):
     np.testing.assert_allclose(u[1] - u[0], -ft * per_v[:, 0], rtol=1e-6, atol=1e-12)
 
 
+@pytest.mark.slow  # a full synthesis with its LMI checks, ~4 s
 def test_the_feed_through_bound_holds_and_the_solution_satisfies_the_lmis():
     d = build_design("synthesized", airspeed_gain_bound=0.3).data
     assert abs(d["design_options"]["airspeed_feedthrough_rad_per_mps"][0]) <= 0.3 * (1 + 1e-6)
@@ -523,6 +524,7 @@ def test_cosim_design_writes_and_prints_the_options(tmp_path):
     assert "gamma_slack" in bad.stderr and not (tmp_path / "x.json").exists()
 
 
+@pytest.mark.slow  # a full synthesis with its LMI checks, ~4 s
 def test_a_design_the_options_leave_without_solution_is_one_line_and_exit_2(tmp_path):
     """Synthesized gains with the matched loop and W = (1, 0.1) at slack 1.05: CLARABEL gives up
     even with the regularized retries (measured); the run names the key and writes nothing."""

@@ -181,6 +181,7 @@ def test_a_manifest_written_before_the_records_is_refused_with_that_reason(copy)
     _refused(root, run, "manifest.json", "recorded_files", "missing", "fly the run again")
 
 
+@pytest.mark.slow  # builds two FMUs with pythonfmu and flies one, ~7 s
 def test_a_replaced_fmu(tmp_path):
     root = tmp_path / "work"
     root.mkdir()
