@@ -64,7 +64,7 @@ def write_run_report(
 
 def render_run_report(table, metrics, manifest, design=None, explain=None, explain_series=None):
     """The report page as a string (parameters as :func:`write_run_report`)."""
-    from cosim.report import figures
+    from cosim.report import figures, two_cores
     from cosim.report.validity_figures import robustness_section_html, validity_section_html
 
     manifest = manifest or {}
@@ -123,12 +123,16 @@ def render_run_report(table, metrics, manifest, design=None, explain=None, expla
             lambda: figures.chatter_figure(table, metrics.get("chatter")),
         ),
     )
-    for title, caption, make in filter(None, plots):
-        parts.append(f"<h2>{_e(title)}</h2><p class='muted'>{_e(caption)}</p>")
-        parts.append(_figure(make, title))
-    parts.append(
-        _section(lambda: validity_section_html(table, limits=limits), "Linearization validity")
+    drawers = [
+        _titled(title, caption, lambda make=make, title=title: _figure(make, title))
+        for title, caption, make in filter(None, plots)
+    ]
+    drawers.append(
+        lambda: _section(
+            lambda: validity_section_html(table, limits=limits), "Linearization validity"
+        )
     )
+    parts += two_cores.draw_all(drawers)
     parts.append(_explain_slot(explain, explain_series))
     if design is not None and ism:
         parts.append(
@@ -420,6 +424,10 @@ def _metrics_table(metrics):
         rows.append(f"<tr><td>{_e(name)}</td><td class='num'>{_e(_fmt(value))}</td></tr>")
     rows.append("</table>")
     return "\n".join(rows)
+
+
+def _titled(title, caption, draw):
+    return lambda: f"<h2>{_e(title)}</h2><p class='muted'>{_e(caption)}</p>\n{draw()}"
 
 
 def _figure(make, title):

@@ -25,6 +25,9 @@ class Progress:
 
             from tqdm import tqdm
 
+            # No monitor thread: this bar is refreshed by hand, and a live thread would keep the
+            # report from drawing on two cores (cosim.report.two_cores forks only single-threaded).
+            tqdm.monitor_interval = 0
             # A terminal reporting a zero size (some ptys) makes tqdm print nothing: fall back.
             size = shutil.get_terminal_size((100, 24))
             self.bar = tqdm(
