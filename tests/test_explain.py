@@ -6,6 +6,7 @@ that breaks (issue 14, section 4). The rungs are real JSBSim and linear flights;
 
 import json
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -450,3 +451,23 @@ fpa_deg = 1.0
     np.testing.assert_array_equal(
         series["closed_loop.actuator_limits.fpa_rad"], table["linear_cl.fpa_rad"]
     )
+
+
+def test_the_default_workers_are_two_forked_ones_on_two_cpus_and_one_in_a_worker(monkeypatch):
+    import concurrent.futures
+    import multiprocessing
+
+    from cosim.commands import explain as explain_command
+    from cosim.infra import parallel
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(parallel, "START_METHOD", "fork")
+    assert explain_command.default_workers() == 2
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    assert explain_command.default_workers() == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(parallel, "START_METHOD", "spawn")
+    assert explain_command.default_workers() == 1
+    # in a pool's worker process: in itself (a worker starts no pool of its own)
+    with concurrent.futures.ProcessPoolExecutor(1, multiprocessing.get_context("fork")) as pool:
+        assert pool.submit(explain_command.default_workers).result() == 1

@@ -25,12 +25,29 @@ def add_workers_argument(parser, prefix=""):
     parser.add_argument(
         "--workers",
         type=int,
-        default=1,
-        help=f"{prefix}local worker processes for the ladder's flights (default 1: in this "
-        "process; "
-        "a 60 s run's 17 rungs fly in ~5 s, less than starting workers costs; more pays "
-        "for long flights); ignored with --scheduler",
+        default=None,
+        help=f"{prefix}local worker processes for the ladder's flights (default: 2 forked "
+        "workers where the machine has two CPUs and workers fork, else 1: in this process); "
+        "ignored with --scheduler",
     )
+
+
+def default_workers():
+    """The ladder's local workers when ``--workers`` is not given: 2 where this process may use two
+    CPUs and local workers fork (Linux: they start in milliseconds; a 60 s run's 17 rungs then fly
+    in ~1.4 s instead of ~2.6 s in one process), else 1 (in this process). A worker process of a
+    pool explains in itself."""
+    import multiprocessing
+    import os
+
+    from cosim.infra.parallel import START_METHOD
+
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    forks = START_METHOD == "fork" and multiprocessing.parent_process() is None
+    return 2 if cpus >= 2 and forks else 1
 
 
 def add_arguments(parser):
@@ -93,7 +110,7 @@ def main(args):
     check_workers(args.workers)
     explain = explain_run(
         args.run_dir,
-        workers=args.workers,
+        workers=args.workers or default_workers(),
         scheduler=args.scheduler,
         horizon_s=args.horizon,
         write_report=not args.no_report,

@@ -95,12 +95,13 @@ def main(args):
     for line in summary_lines(result):
         print(line)
     if args.explain:
+        from cosim.commands.explain import default_workers
         from cosim.commands.explain import summary_lines as explain_lines
         from cosim.explain.explanation import explain_run
 
         explain = explain_run(
             result.run_dir,
-            workers=args.workers,
+            workers=args.workers or default_workers(),
             scheduler=args.scheduler,
             horizon_s=args.horizon,
             write_report=not args.no_report,
