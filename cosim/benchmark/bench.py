@@ -229,25 +229,31 @@ def explain_over_run(quick=False):
 
 
 def design_s(quick=False, repeats=5):
-    """Median wall time of ``build_design("synthesized")`` bypassing the cache (one warm-up
-    first)."""
+    """Median wall time of ``build_design("synthesized")`` bypassing the cache, with its
+    cross-checks (``design_s``) and without (``design_without_cross_checks_s``: what decides F
+    only), alternated ``repeats`` times after one warm-up of each."""
     import warnings
 
     from cosim.design import build_design
 
     repeats = 1 if quick else int(repeats)
+    walls = {True: [], False: []}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        build_design("synthesized", use_cache=False)  # imports and solver set-up, once
-        times = []
+        for checks in (True, False):  # imports and solver set-up, once
+            build_design("synthesized", use_cache=False, cross_checks=checks)
         for _ in range(repeats):
-            t0 = time.perf_counter()
-            build_design("synthesized", use_cache=False)
-            times.append(time.perf_counter() - t0)
+            for checks in (True, False):
+                t0 = time.perf_counter()
+                build_design("synthesized", use_cache=False, cross_checks=checks)
+                walls[checks].append(time.perf_counter() - t0)
     return {
-        "design_s": statistics.median(times),
-        "design_min_s": min(times),
-        "design_max_s": max(times),
+        "design_s": statistics.median(walls[True]),
+        "design_without_cross_checks_s": statistics.median(walls[False]),
+        "design_min_s": min(walls[True]),
+        "design_max_s": max(walls[True]),
+        "design_walls_s": walls[True],
+        "design_without_cross_checks_walls_s": walls[False],
         "repeats": repeats,
     }
 
@@ -535,7 +541,7 @@ MEASUREMENTS = (
     (("run_wall_s",), run_wall_s),
     (("run_process_s", "report_over_run"), run_process),
     (("explain_over_run",), explain_over_run),
-    (("design_s",), design_s),
+    (("design_s", "design_without_cross_checks_s"), design_s),
     (("ratio_by_controller",), ratio_by_controller),
     (("campaign_efficiency_2w", "campaign_efficiency_2w_end_to_end"), campaign_efficiency_2w),
     (("peak_rss_mb",), peak_rss_mb),
@@ -546,6 +552,7 @@ GOALS = {
     "report_over_run": ("<", 1.5),
     "explain_over_run.in_process": ("<", 3.0),
     "design_s": ("<", 0.5),
+    "design_without_cross_checks_s": ("<", 0.5),
     "campaign_efficiency_2w": (">=", 0.85),
     "campaign_efficiency_2w_end_to_end": (">=", 0.85),
     "ratio_by_controller.ism_uio": (">=", 0.75),
@@ -561,6 +568,7 @@ FIGURES = (
     "report_over_run",
     "explain_over_run",
     "design_s",
+    "design_without_cross_checks_s",
     "campaign_efficiency_2w",
     "campaign_efficiency_2w_end_to_end",
     "peak_rss_mb",

@@ -98,6 +98,13 @@ def add_arguments(parser):
         help="ism_uio: time constant (s) of the frequency split (default 10)",
     )
     parser.add_argument(
+        "--no-cross-checks",
+        action="store_true",
+        help="ism_uio, synthesized gains: skip the synthesis' cross-checks, which do not change F "
+        "(feasibility at the paper's printed bound, the LQR inequalities alone against "
+        "control.lqr, SCS's second opinion): ~0.13 s of ~0.56 s here; the artifact records it",
+    )
+    parser.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -131,6 +138,7 @@ def main(args):
             ("--engine-lag", args.engine_lag),
             ("--allocation", args.allocation),
             ("--split-tau", args.split_tau),
+            ("--no-cross-checks", args.no_cross_checks or None),
         ):
             if value is not None:
                 raise InputError(option, "", "applies to --law ism_uio only, not to the LQR servo")
@@ -241,6 +249,7 @@ def _ism_uio(args, out):
                 gain_bound=bound if gains == "synthesized" else None,
                 **(synth_options if gains == "synthesized" else {}),
                 **common,
+                cross_checks=not (args.no_cross_checks and gains == "synthesized"),
             )
         except SynthesisError as exc:
             failures[gains] = f"synthesis failed: {exc}"

@@ -81,6 +81,7 @@ def build_design(
     engine_lag_s=None,
     allocation=None,
     split_tau_s=None,
+    cross_checks=True,
 ):
     """Run the design pipeline and return a :class:`Design` (a fresh copy on every call).
 
@@ -124,6 +125,12 @@ def build_design(
     engine_lag_s : float, optional
         The engine's EPR lag (s) the speed loop is designed and judged on (needed by "matched";
         with "paper" it only adds the loop's eigenvalues on that engine to the record).
+    cross_checks : bool
+        Synthesized gains: also solve the synthesis' cross-checks, which do not change F (the
+        feasibility at the paper's printed bound, the LQR inequalities alone against
+        ``control.lqr``, SCS's second opinion where CLARABEL gives up). False skips them, records
+        ``solver.synthesis.cross_checks = false``, and neither reads nor writes the caches (they
+        hold complete designs).
 
     Raises
     ------
@@ -152,7 +159,7 @@ def build_design(
         source=path,
     )
     key = None
-    if use_cache and path.is_file():
+    if use_cache and cross_checks and path.is_file():
         key = (gains, str(path.resolve()), hash_file(path), weights)
         key = key if bound is None else key + (("gain_bound", bound),)
         key = key + tuple(sorted(options.items()))
@@ -170,7 +177,7 @@ def build_design(
             raise lmi_mod.SynthesisError(failure)
     if design is None:
         try:
-            design = _build(gains, path, weights, bound, options)
+            design = _build(gains, path, weights, bound, options, cross_checks)
         except lmi_mod.SynthesisError as exc:  # as deterministic as a solution: kept like one
             if key is not None:
                 _FAILED[key] = str(exc)
@@ -184,12 +191,13 @@ def build_design(
     return design
 
 
-def _build(gains, model_path, weights=None, gain_bound=None, options=None):
+def _build(gains, model_path, weights=None, gain_bound=None, options=None, cross_checks=True):
     """The design of one gain set from the design model file: coordinates, G, E, the gains, the
     observer, the robustness figures and the comparison with the paper's printed figures.
     ``weights``: normalised allocation weights (None for ``W = I``); ``gain_bound``: the bound on
     ``||F||_2`` of the synthesis (None: unbounded); ``options``: the design options of
-    :func:`normalise_design_options` (empty: the paper's choices)."""
+    :func:`normalise_design_options` (empty: the paper's choices); ``cross_checks``: as
+    :func:`build_design`."""
     options = dict(options or {})
     model = load_design_model(model_path)
     speed_loop = None
@@ -226,7 +234,19 @@ def _build(gains, model_path, weights=None, gain_bound=None, options=None):
     gamma_bound = 1.0 / ga["value"]
 
     F, E, beta, solver, synthesis = _choose_gains(
-        gains, model, coords, dp, G, E_printed, E_norm, Q, R, gamma_bound, gain_bound, options
+        gains,
+        model,
+        coords,
+        dp,
+        G,
+        E_printed,
+        E_norm,
+        Q,
+        R,
+        gamma_bound,
+        gain_bound,
+        options,
+        cross_checks,
     )
     lmi_solution = None
     if synthesis is not None:
@@ -322,7 +342,19 @@ def _build(gains, model_path, weights=None, gain_bound=None, options=None):
 
 
 def _choose_gains(
-    gains, model, coords, dp, G, E_printed, E_norm, Q, R, gamma_bound, gain_bound=None, options=None
+    gains,
+    model,
+    coords,
+    dp,
+    G,
+    E_printed,
+    E_norm,
+    Q,
+    R,
+    gamma_bound,
+    gain_bound=None,
+    options=None,
+    cross_checks=True,
 ):
     """The gain set: the paper's printed F and E (with beta at the synthesis' cap), or the LMI
     synthesis.
@@ -374,6 +406,7 @@ def _choose_gains(
         slack=options.get("gamma_slack", GAMMA_SLACK),
         feedthrough_bound=options.get("airspeed_gain_bound"),
         feedthrough_direction=feedthrough_direction(dp, coords),
+        cross_checks=cross_checks,
     )
     sol = synthesis["solution"]
     solver = {
@@ -475,6 +508,7 @@ def _synthesize(
     slack=GAMMA_SLACK,
     feedthrough_bound=None,
     feedthrough_direction=None,
+    cross_checks=True,
 ):
     """The synthesis of Section 3.2.
 
@@ -490,6 +524,8 @@ def _synthesize(
     ``gain_bound`` (or None) adds ``||F||_2 <= gain_bound`` to every problem but that cross-check,
     ``feedthrough_bound`` (or None) the airspeed feed-through bound along
     ``feedthrough_direction``; ``slack`` is the multiple of the smallest feasible gamma_2.
+    ``cross_checks=False`` skips what does not decide F: the printed bound's feasibility, the LQR
+    inequalities alone and SCS's second opinion.
     """
     extra = {"gain_bound": gain_bound}
     nu_search = None
@@ -509,12 +545,14 @@ def _synthesize(
     # gamma_2 SDP, needed unless (37) is solved at the computed bound (compiled in any case,
     # ~0.1-0.3 s), and the LQR-only problem.
     pending = {"computed_bound": (gamma_bound, synth.start_status(gamma_bound))}
-    if gamma_printed is not None:
+    if gamma_printed is not None and cross_checks:
         pending["printed_bound"] = (float(gamma_printed), synth.start_status(gamma_printed))
     smallest = lmi_mod.Synthesis(dp, G, E, Q, R, gamma_free=True, **extra)
     smallest.compile()
-    lqr_only = lmi_mod.Synthesis(dp, G, E, Q, R, include_37=False)
-    lqr_only.compile()
+    lqr_only = None
+    if cross_checks:
+        lqr_only = lmi_mod.Synthesis(dp, G, E, Q, R, include_37=False)
+        lqr_only.compile()
     checks = {name: (g, job.result()) for name, (g, job) in pending.items()}
     # Feasibility is monotone in gamma_2, so one second opinion at the largest unsolved bound covers
     # both; it too solves in the background while CLARABEL goes on below.
@@ -522,7 +560,7 @@ def _synthesize(
     unsolved = [
         (g, name) for name, (g, status) in checks.items() if status not in (ok, "infeasible")
     ]
-    if unsolved:
+    if unsolved and cross_checks:
         g, name = max(unsolved)
         second_opinion = (name, synth.start_status(g, solver="SCS"))
     trail = [[g, st] for g, st in checks.values()]
@@ -561,8 +599,8 @@ def _synthesize(
         raise lmi_mod.SynthesisError(
             f"min trace(Z) subject to (37), (42), (43) at gamma_2 = {target:.4g}: status {status}"
         )
-    status_lqr, sol_lqr = lqr_only.solve(1.0)
-    if sol_lqr is None:
+    status_lqr, sol_lqr = lqr_only.solve(1.0) if cross_checks else (None, None)
+    if cross_checks and sol_lqr is None:
         raise lmi_mod.SynthesisError(
             f"the LQR inequalities (42), (43) alone were not solved: status {status_lqr}"
         )
@@ -580,7 +618,9 @@ def _synthesize(
         "solved_at_gamma_2": sol.gamma_2,
         "trail": trail,
         **({} if nu_search is None else {"feedthrough_nu_search": nu_search}),
-        "F_lqr_lmi": sol_lqr.F,
+        "F_lqr_lmi": None if sol_lqr is None else sol_lqr.F,
+        # recorded only when skipped, so a complete design's artifact is what it always was
+        **({} if cross_checks else {"cross_checks": False}),
         "solution": sol,
     }
 
