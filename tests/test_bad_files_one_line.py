@@ -70,6 +70,25 @@ def test_an_npz_that_is_a_directory_or_a_fifo_is_named_so(work):
     _refused(work, ["run", name, "--out", "out"], "is a character device, not a regular file")
 
 
+def test_a_profile_that_is_a_folder_or_a_fifo_is_named_so(work, monkeypatch):
+    # Profiles are plain names under the project's profiles/, so the folder is moved here (in
+    # process) rather than a folder made inside the checkout.
+    from cosim.config import scenario as scenario_module
+    from cosim.infra.errors import ScenarioError
+
+    profiles = work / "profiles"
+    profiles.mkdir()
+    (profiles / "folder.toml").mkdir()
+    os.mkfifo(profiles / "fifo.toml")
+    monkeypatch.setattr(scenario_module, "PROFILES_DIR", profiles)
+    for name, words in (("folder", "is a directory"), ("fifo", "is a FIFO, not a regular file")):
+        path = work / f"{name}_profile.toml"
+        path.write_text(HEAD + f'profile = "{name}"\n', encoding="utf-8")
+        with pytest.raises(ScenarioError) as info:
+            scenario_module.load_scenario(path)
+        assert words in str(info.value) and f"{name}.toml" in str(info.value), str(info.value)
+
+
 @pytest.mark.parametrize("order", [201, 1000])
 def test_an_npz_too_large_is_refused_before_it_is_inflated(work, order):
     A = np.zeros((order, order))  # compresses to a few kB; 8 MB inflated at 1000 states
