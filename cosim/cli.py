@@ -12,7 +12,7 @@ import importlib.util
 import os
 import sys
 
-from cosim.infra.errors import InputError
+from cosim.infra.errors import CommandFailure, InputError
 
 #: name -> one-line help. The module ``cosim.commands.<name>`` implements it.
 COMMANDS = {
@@ -107,6 +107,9 @@ def main(argv=None):
     except InputError as exc:  # TrimError included: the airframe cannot fly that input
         print(f"{type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except CommandFailure as exc:
+        print(f"failed: {_one_line(exc)}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as exc:
         if interrupts.signalled(exc):
             print("interrupted", file=sys.stderr)

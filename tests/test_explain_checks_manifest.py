@@ -241,3 +241,32 @@ def test_a_system_file_is_recorded_and_not_read_by_explain(tmp_path):
     system.write_text("D = not a matrix\n", encoding="utf-8")
     explain = _explained(run)
     assert explain["provenance"]["run_scenario_hash"] == manifest["scenario_hash"]
+
+
+DYING_LAW = LAW.replace(
+    "    def step(self, t_s, inputs):\n",
+    "    def step(self, t_s, inputs):\n"
+    "        import os\n\n"
+    "        if os.environ.get('COSIM_TEST_LAW_DIES') and t_s > 1.0:\n"
+    "            os._exit(0)\n",
+)
+
+
+def test_a_rung_whose_controller_ends_its_worker_is_one_line_and_exit_1(tmp_path):
+    # Explain's rungs fly on forked local workers by default on this 2-CPU machine; a user's
+    # controller that ends its worker's process is a failed explain: one line, exit 1 (not 0, not a
+    # traceback), nothing written.
+    root = tmp_path / "work"
+    root.mkdir()
+    (root / "law.py").write_text(DYING_LAW, encoding="utf-8")
+    run = _fly(root, _scenario(root, "python", PYTHON))
+    before = snapshot(root)
+    proc = run_cli(
+        "explain", run, "--horizon", "1", "--workers", "2",
+        tmpdir=root.parent / "explain_tmp", cwd=root, env={"COSIM_TEST_LAW_DIES": "1"},
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("failed: explain: rung closed_loop") and "worker lost" in line, line
+    assert "nothing written" in line
+    assert snapshot(root) == before

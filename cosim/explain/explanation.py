@@ -360,8 +360,13 @@ def _fly(tasks, workers, scheduler):
         info = executor.describe()
         results = {}
         for outcome in executor.map(fly_rung, tasks):
-            if not outcome.ok:
-                raise RuntimeError(f"rung {outcome.task.label} could not be flown: {outcome.error}")
+            if not outcome.ok:  # e.g. a user's controller ended the worker's process
+                from cosim.infra.errors import CommandFailure
+
+                raise CommandFailure(
+                    f"explain: rung {outcome.task.label} could not be flown: {outcome.error}; "
+                    "nothing written"
+                )
             results[outcome.task.label] = outcome.value
     finally:
         executor.close()

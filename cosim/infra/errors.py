@@ -71,3 +71,8 @@ class ControllerFailure(RuntimeError):
     A run outcome like :class:`PlantFailure`: the loop ends the run as failed with this message and
     keeps the data recorded so far.
     """
+
+
+class CommandFailure(RuntimeError):
+    """A command that could not do what it was asked, for a reason that is not bad input (e.g. a
+    worker flying an explain rung died): one line on stderr, exit status 1, nothing written."""
