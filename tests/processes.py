@@ -54,12 +54,46 @@ def signal_when(
             assert time.monotonic() < deadline, f"{what}: not reached within {within_s} s"
             time.sleep(poll_s)
         proc.send_signal(sig)
-        proc.wait(timeout=exit_within_s)
+        try:
+            proc.wait(timeout=exit_within_s)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(
+                f"{what}: the command did not end within {exit_within_s} s of the signal; "
+                f"{_where(proc)}"
+            ) from None
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     return value, proc.returncode
+
+
+def _where(proc):
+    """What a process that did not end is doing: its state, the kernel function it waits in (e.g.
+    ``pipe_write``: its stderr pipe is full), its children and what it wrote to stderr so far."""
+    import fcntl
+    import os
+
+    def read(name):
+        try:
+            with open(f"/proc/{proc.pid}/{name}", encoding="ascii", errors="replace") as fh:
+                return fh.read().strip()
+        except OSError as exc:
+            return f"({exc})"
+
+    state = next((line for line in read("status").splitlines() if line.startswith("State")), "")
+    err = ""
+    if proc.stderr is not None:
+        fd = proc.stderr.fileno()
+        fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) | os.O_NONBLOCK)
+        try:
+            err = os.read(fd, 1 << 16).decode(errors="replace")
+        except (BlockingIOError, OSError):
+            pass
+    return (
+        f"{state}; waiting in {read('wchan')!r}; children {read(f'task/{proc.pid}/children')!r}; "
+        f"stderr so far ({len(err)} chars): {err[-2000:]!r}"
+    )
 
 
 def _default_sigint():
