@@ -105,6 +105,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow  # 19 nightly processes refused at load, ~15 s: not in make test-fast
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_a_damaged_baseline_is_refused_before_anything_flies(case, tmp_path):
     damage, words = CASES[case]

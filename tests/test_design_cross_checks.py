@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from cosim.design import build_design, cache, pipeline
 
@@ -17,6 +18,7 @@ def _synthesis(design):
     return design["solver"]["synthesis"]
 
 
+@pytest.mark.slow  # two full syntheses
 def test_without_cross_checks_the_gains_are_the_same_and_the_record_says_what_was_skipped(
     monkeypatch,
 ):
@@ -51,6 +53,7 @@ def _design(*args, cwd):
     )
 
 
+@pytest.mark.slow  # a synthesis through the CLI
 def test_cosim_design_no_cross_checks_writes_the_record_and_lqr_refuses_it(tmp_path):
     out = tmp_path / "quick.json"
     proc = _design("--gains", "synthesized", "--no-cross-checks", "--out", str(out), cwd=tmp_path)

@@ -210,6 +210,7 @@ def test_a_replaced_fmu(tmp_path):
     assert _explained(run)["scenario_hash"] == manifest["scenario_hash"]
 
 
+@pytest.mark.slow  # runs and their explains
 @pytest.mark.parametrize("kind", ["python", "nonlinear"])
 def test_an_edited_controller_module(tmp_path, kind):
     root = tmp_path / "work"
@@ -225,6 +226,7 @@ def test_an_edited_controller_module(tmp_path, kind):
     module.write_text(module.read_text(encoding="utf-8").replace("2.0", "3.0"), encoding="utf-8")
     _refused(root, run, str(module), f"is not the module of the {role} the run flew")
 
+@pytest.mark.slow  # the explain ladder
 
 def test_a_system_file_is_recorded_and_not_read_by_explain(tmp_path):
     # explain flies the matrices in the manifest's scenario (under its hash), not the file: even a
@@ -252,6 +254,7 @@ DYING_LAW = LAW.replace(
 )
 
 
+@pytest.mark.slow  # a run and its explain through the CLI
 def test_a_rung_whose_controller_ends_its_worker_is_one_line_and_exit_1(tmp_path):
     # Explain's rungs fly on forked local workers by default on this 2-CPU machine; a user's
     # controller that ends its worker's process is a failed explain: one line, exit 1 (not 0, not a

@@ -63,6 +63,7 @@ def _accept(place, *extra):
     ]  # fmt: skip
 
 
+@pytest.mark.slow  # eight baseline processes
 @pytest.mark.parametrize(
     "name, words",
     [

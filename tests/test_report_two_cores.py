@@ -37,6 +37,7 @@ def _zombies_of(pids):
     return [pid for pid in pids if os.path.exists(f"/proc/{pid}")]
 
 
+@pytest.mark.slow  # two full run reports drawn
 def test_the_page_drawn_on_two_cores_is_the_page_drawn_in_one(forks, monkeypatch, scenario):  # noqa: F811
     table = synthetic_table(duration_s=12.0)
     status = {"status": "ok", "reason": "", "time_s": 12.0}

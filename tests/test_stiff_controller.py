@@ -50,6 +50,7 @@ def system():
 """
 
 
+@pytest.mark.slow  # RK45 to its 1000-step bound, three runs
 @pytest.mark.parametrize(
     "name, reason",
     [
