@@ -226,8 +226,8 @@ def test_an_edited_controller_module(tmp_path, kind):
     module.write_text(module.read_text(encoding="utf-8").replace("2.0", "3.0"), encoding="utf-8")
     _refused(root, run, str(module), f"is not the module of the {role} the run flew")
 
-@pytest.mark.slow  # the explain ladder
 
+@pytest.mark.slow  # the explain ladder
 def test_a_system_file_is_recorded_and_not_read_by_explain(tmp_path):
     # explain flies the matrices in the manifest's scenario (under its hash), not the file: even a
     # file that no longer parses changes nothing explain reads; the record says where it came from.

@@ -116,16 +116,22 @@ def test_a_real_interrupt_still_stops_a_contained_run(tmp_path):
         except OSError:
             return []
 
-    children, status = signal_when(
-        [sys.executable, "-m", "cosim", "run", "s.toml", "--out", "out", "--no-report"],
-        child_flying,
-        within_s=120,
-        what="the contained child flying",
-        sig=signal.SIGINT,
-        cwd=tmp_path,
-        env=env,
-    )
-    assert status == 130
+    # Its output goes to files (read after the signal, unlike a pipe the child may hold open), so
+    # a wrong exit status says what the command printed.
+    with open(tmp_path / "stdout.txt", "w") as out, open(tmp_path / "stderr.txt", "w") as err:
+        children, status = signal_when(
+            [sys.executable, "-m", "cosim", "run", "s.toml", "--out", "out", "--no-report"],
+            child_flying,
+            within_s=120,
+            what="the contained child flying",
+            sig=signal.SIGINT,
+            cwd=tmp_path,
+            env=env,
+            stdout=out,
+            stderr=err,
+        )
+    printed = {n: (tmp_path / f"{n}.txt").read_text()[-3000:] for n in ("stdout", "stderr")}
+    assert status == 130, printed
     assert not (tmp_path / "out").exists()
     for pid in children:
         assert not os.path.exists(f"/proc/{pid}") or "Z" in _state(pid)
