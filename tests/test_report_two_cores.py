@@ -2,6 +2,7 @@
 one process, byte for byte, and leaves no process behind, whatever the child does."""
 
 import os
+import signal
 import threading
 
 import pytest
@@ -85,3 +86,31 @@ def test_with_another_thread_alive_it_draws_in_this_process(monkeypatch):
     finally:
         stop.set()
         thread.join()
+
+
+_CTRL_C_AT_FORK = []
+
+
+def _ctrl_c_at_fork():
+    if _CTRL_C_AT_FORK:
+        _CTRL_C_AT_FORK.clear()
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+os.register_at_fork(after_in_parent=_ctrl_c_at_fork)
+
+
+def test_a_ctrl_c_while_the_report_forks_is_raised_and_the_child_reaped(forks, monkeypatch):
+    # A Ctrl-C in the instant after the fork, while Python runs its at-fork hooks in the parent,
+    # where an exception a signal handler raises is printed and dropped: it must not be lost.
+    from cosim.infra import interrupts
+
+    previous = signal.signal(signal.SIGINT, interrupts._on_sigint)
+    try:
+        _CTRL_C_AT_FORK.append(True)
+        with pytest.raises(interrupts.SignalInterrupt):
+            two_cores.draw_all([lambda: "<p>a</p>", lambda: "<p>b</p>"])
+    finally:
+        _CTRL_C_AT_FORK.clear()
+        signal.signal(signal.SIGINT, previous)
+    assert len(forks) == 1 and _zombies_of(forks) == []

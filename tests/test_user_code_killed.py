@@ -10,11 +10,14 @@ around are unchanged and the temporary directory is left empty. Flights of 1 s.
 
 import json
 import signal
+import subprocess
 
 import pandas as pd
 import pytest
 from processes import signal_when
 from reliability_helpers import assert_refused, run_cli, snapshot
+
+from cosim import PROJECT_ROOT
 
 LAW = """
 import ctypes
@@ -278,3 +281,45 @@ def test_an_fmu_ending_its_process_is_a_failed_run_without_debris(tmp_path):
     assert "Traceback" not in proc.stderr
     _failed_with_rows(tmp_path / "out", "exit status 0")
     assert list(tmp.iterdir()) == []  # the child's extraction folder went with it
+
+
+#: A Ctrl-C landing in the instant after the fork, while Python runs its at-fork hooks in the parent
+#: (an exception a signal handler raises there is printed and dropped): the hook sends it.
+CTRL_C_IN_THE_FORK = """
+import os, signal, sys
+fired = []
+
+
+def ctrl_c_now():
+    if not fired:
+        fired.append(True)
+        os.kill(os.getpid(), signal.SIGINT)
+
+
+os.register_at_fork(after_in_parent=ctrl_c_now)
+from cosim.cli import main
+
+sys.exit(main(["run", "s.toml", "--out", "out", "--no-report"]))
+"""
+
+
+def test_a_ctrl_c_while_the_run_forks_is_not_lost(tmp_path):
+    """It was: the 600 s flight flew on (found by a repeated interrupt under load)."""
+    import os
+    import sys
+
+    (tmp_path / "law.py").write_text(LAW, encoding="utf-8")
+    _scenario(tmp_path, "s", "none", duration_s=600.0)
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
+    proc = subprocess.run(
+        [sys.executable, "-c", CTRL_C_IN_THE_FORK],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    assert proc.returncode == 130, proc.stderr[-3000:]
+    assert proc.stderr.strip() == "interrupted"
+    assert not (tmp_path / "out").exists()

@@ -39,6 +39,29 @@ def install_worker():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def hold_sigint():
+    """Block SIGINT in this thread while a process is forked; returns what :func:`release_sigint`
+    restores (None where nothing was blocked: not the main thread, or no ``pthread_sigmask``).
+
+    Python runs its at-fork hooks in the parent right after ``os.fork()`` (logging's lock release
+    is one), and an exception a signal handler raises inside a hook is printed and dropped: a
+    Ctrl-C in that instant was lost, and the parent went on waiting for a child it should have
+    killed. Held, the signal stays pending until it is released where the caller handles it.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+def release_sigint(held):
+    """Undo :func:`hold_sigint`: a SIGINT that came meanwhile is raised now (in the parent, as
+    :class:`SignalInterrupt`; a forked child ignores it once :func:`install_worker` ran)."""
+    if held is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
 def signalled(exc):
     """True when ``exc`` is a KeyboardInterrupt that a real SIGINT raised: in the main thread,
     SIGINT not ignored (:func:`install_worker`), and, where :func:`install` ran, a

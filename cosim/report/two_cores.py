@@ -45,13 +45,21 @@ def draw_all(makers):
     for stream in (sys.stdout, sys.stderr):  # the child must not write the parent's buffers again
         stream.flush()
     parent = os.getpid()
-    pid = os.fork()
+    from cosim.infra import interrupts
+
+    held = interrupts.hold_sigint()  # a Ctrl-C during the fork is raised below, not lost
+    try:
+        pid = os.fork()
+    except BaseException:
+        interrupts.release_sigint(held)
+        raise
     if pid == 0:  # the child: never returns
         os.close(read_fd)
-        _child(parent, write_fd, [makers[i] for i in theirs])
+        _child(parent, write_fd, [makers[i] for i in theirs], held)
     os.close(write_fd)
     try:
         try:
+            interrupts.release_sigint(held)
             out = {i: makers[i]() for i in range(0, len(makers), 2)}
             received = _read_all(read_fd)
         finally:
@@ -88,13 +96,15 @@ def _cpus():
         return os.cpu_count() or 1
 
 
-def _child(parent, fd, makers):
+def _child(parent, fd, makers, held):
     """Draw ``makers`` and send their HTML; always ``os._exit``."""
     try:
+        from cosim.infra import interrupts
         from cosim.infra.parallel import _die_with_parent
 
         _die_with_parent(parent, True)  # forked from the main thread (see _can_fork)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to handle
+        interrupts.install_worker()  # a Ctrl-C is the parent's to handle
+        interrupts.release_sigint(held)
         view = memoryview(pickle.dumps([make() for make in makers], pickle.HIGHEST_PROTOCOL))
         while view:
             view = view[os.write(fd, view) :]

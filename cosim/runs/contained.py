@@ -86,13 +86,21 @@ def fly_scenario(scenario, work, keep_twin=None):
     for stream in (sys.stdout, sys.stderr):  # the child must not write the parent's buffers again
         stream.flush()
     parent = os.getpid()
-    pid = os.fork()
+    from cosim.infra import interrupts
+
+    held = interrupts.hold_sigint()  # a Ctrl-C during the fork is raised below, not lost
+    try:
+        pid = os.fork()
+    except BaseException:
+        interrupts.release_sigint(held)
+        raise
     if pid == 0:  # the child: never returns
         os.close(read_fd)
-        _child(work, write_fd, rows_fd, parent)
+        _child(work, write_fd, rows_fd, parent, held)
     os.close(write_fd)
     try:
         try:
+            interrupts.release_sigint(held)
             messages = _read_messages(read_fd)
             status = os.waitpid(pid, 0)[1]
         except BaseException:  # an interrupt: the child goes with it
@@ -131,7 +139,7 @@ def _warm(scenario):
 # the child
 
 
-def _child(work, fd, rows_fd, parent):
+def _child(work, fd, rows_fd, parent, held):
     """Fly in the child and report; always ``os._exit``, so nothing of the parent's runs here."""
     try:
         from cosim.infra import interrupts
@@ -140,6 +148,7 @@ def _child(work, fd, rows_fd, parent):
 
         _die_with_parent(parent, True)  # forked from the main thread (see applies)
         interrupts.install_worker()
+        interrupts.release_sigint(held)  # ignored from now on; not blocked for what it starts
         record.shared_rows = _SharedRows(rows_fd, lambda layout: _send(fd, ("rows", layout)))
         result = work(lambda kind, value: _send(fd, (kind, value)))
         _send(fd, ("done", result))
