@@ -105,6 +105,11 @@ def test_a_ctrl_c_while_the_report_forks_is_raised_and_the_child_reaped(forks, m
     # where an exception a signal handler raises is printed and dropped: it must not be lost.
     from cosim.infra import interrupts
 
+    # Another thread alive, as under pytest-xdist or after a synthesis (the solver's thread): the
+    # kernel may hand it the signal, so blocking SIGINT in this thread alone would not hold it.
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
     previous = signal.signal(signal.SIGINT, interrupts._on_sigint)
     try:
         _CTRL_C_AT_FORK.append(True)
@@ -113,4 +118,6 @@ def test_a_ctrl_c_while_the_report_forks_is_raised_and_the_child_reaped(forks, m
     finally:
         _CTRL_C_AT_FORK.clear()
         signal.signal(signal.SIGINT, previous)
+        stop.set()
+        other.join()
     assert len(forks) == 1 and _zombies_of(forks) == []

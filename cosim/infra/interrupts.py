@@ -39,27 +39,47 @@ def install_worker():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _Deferred:
+    """A SIGINT handler that only notes the signal (it never raises)."""
+
+    def __init__(self):
+        self.fired = False
+
+    def __call__(self, signum, frame):
+        self.fired = True
+
+
 def hold_sigint():
-    """Block SIGINT in this thread while a process is forked; returns what :func:`release_sigint`
-    restores (None where nothing was blocked: not the main thread, or no ``pthread_sigmask``).
+    """Defer SIGINT while a process is forked; returns what :func:`release_sigint` needs (None
+    where nothing is deferred: not the main thread, or a handler not set from Python).
 
     Python runs its at-fork hooks in the parent right after ``os.fork()`` (logging's lock release
     is one), and an exception a signal handler raises inside a hook is printed and dropped: a
     Ctrl-C in that instant was lost, and the parent went on waiting for a child it should have
-    killed. Held, the signal stays pending until it is released where the caller handles it.
+    killed. Blocking the signal is not enough (the kernel hands it to another thread, and the main
+    thread still runs the handler in the hook), so the handler itself is swapped for one that only
+    notes it.
     """
     if threading.current_thread() is not threading.main_thread():
         return None
-    if not hasattr(signal, "pthread_sigmask"):
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is None:
         return None
-    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    deferred = _Deferred()
+    signal.signal(signal.SIGINT, deferred)
+    return previous, deferred
 
 
 def release_sigint(held):
-    """Undo :func:`hold_sigint`: a SIGINT that came meanwhile is raised now (in the parent, as
-    :class:`SignalInterrupt`; a forked child ignores it once :func:`install_worker` ran)."""
-    if held is not None:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    """Undo :func:`hold_sigint` in the parent: the handler back, and a SIGINT that came meanwhile
+    raised again now, where the caller handles it (a forked child calls :func:`install_worker`
+    instead)."""
+    if held is None:
+        return
+    previous, deferred = held
+    signal.signal(signal.SIGINT, previous)
+    if deferred.fired:
+        signal.raise_signal(signal.SIGINT)
 
 
 def signalled(exc):

@@ -55,7 +55,7 @@ def draw_all(makers):
         raise
     if pid == 0:  # the child: never returns
         os.close(read_fd)
-        _child(parent, write_fd, [makers[i] for i in theirs], held)
+        _child(parent, write_fd, [makers[i] for i in theirs])
     os.close(write_fd)
     try:
         try:
@@ -96,7 +96,7 @@ def _cpus():
         return os.cpu_count() or 1
 
 
-def _child(parent, fd, makers, held):
+def _child(parent, fd, makers):
     """Draw ``makers`` and send their HTML; always ``os._exit``."""
     try:
         from cosim.infra import interrupts
@@ -104,7 +104,6 @@ def _child(parent, fd, makers, held):
 
         _die_with_parent(parent, True)  # forked from the main thread (see _can_fork)
         interrupts.install_worker()  # a Ctrl-C is the parent's to handle
-        interrupts.release_sigint(held)
         view = memoryview(pickle.dumps([make() for make in makers], pickle.HIGHEST_PROTOCOL))
         while view:
             view = view[os.write(fd, view) :]

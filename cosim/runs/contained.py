@@ -96,7 +96,7 @@ def fly_scenario(scenario, work, keep_twin=None):
         raise
     if pid == 0:  # the child: never returns
         os.close(read_fd)
-        _child(work, write_fd, rows_fd, parent, held)
+        _child(work, write_fd, rows_fd, parent)
     os.close(write_fd)
     try:
         try:
@@ -139,7 +139,7 @@ def _warm(scenario):
 # the child
 
 
-def _child(work, fd, rows_fd, parent, held):
+def _child(work, fd, rows_fd, parent):
     """Fly in the child and report; always ``os._exit``, so nothing of the parent's runs here."""
     try:
         from cosim.infra import interrupts
@@ -147,8 +147,7 @@ def _child(work, fd, rows_fd, parent, held):
         from cosim.sim import record
 
         _die_with_parent(parent, True)  # forked from the main thread (see applies)
-        interrupts.install_worker()
-        interrupts.release_sigint(held)  # ignored from now on; not blocked for what it starts
+        interrupts.install_worker()  # the parent's deferred SIGINT handler replaced: ignored
         record.shared_rows = _SharedRows(rows_fd, lambda layout: _send(fd, ("rows", layout)))
         result = work(lambda kind, value: _send(fd, (kind, value)))
         _send(fd, ("done", result))
