@@ -224,6 +224,7 @@ class _Slot:
         # Start the process now; its pid lets a loss name the worker (see ``wait_ready``).
         self._pid_future = self.executor.submit(os.getpid)
         self.pid = None
+        self.process = None
         self.worker = ""
         self.future = None
         self.index = None
@@ -233,6 +234,9 @@ class _Slot:
         """Block until the worker process runs; return self."""
         self.pid = self._pid_future.result()
         self.worker = f"{socket.gethostname()}:{self.pid}"
+        # The process record, kept here: once the worker dies the executor's management thread
+        # may clear its own table before how_ended() reads it (the loss then lost its exit status).
+        self.process = (getattr(self.executor, "_processes", None) or {}).get(self.pid)
         return self
 
     def kill(self):
@@ -246,12 +250,17 @@ class _Slot:
 
     def how_ended(self):
         """How the worker process ended, in words (``exit status 0``, ``killed by SIGSEGV``), or
-        ``""`` when the executor no longer knows it (read from its process record: private to
-        ``concurrent.futures``, so absent is allowed)."""
-        process = (getattr(self.executor, "_processes", None) or {}).get(self.pid)
+        ``""`` when it is not known (the process record is private to ``concurrent.futures``, so
+        absent is allowed)."""
+        process = self.process
         if process is None:
             return ""
         process.join(1.0)  # it has died: this only reaps it
+        # The executor's management thread reaps it too: when it won, our waitpid saw no child and
+        # the status appears once that thread has stored it.
+        deadline = time.monotonic() + 1.0
+        while process.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.005)
         return "" if process.exitcode is None else exit_words(process.exitcode)
 
     def discard(self):
