@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import os
 import pickle
-import signal
-import sys
 import threading
 
 #: Set (to anything non-empty) to draw every figure in this process.
@@ -41,33 +39,22 @@ def draw_all(makers):
     if not _can_fork() or len(makers) < 2:
         return [make() for make in makers]
     theirs = list(range(1, len(makers), 2))
-    read_fd, write_fd = os.pipe()
-    for stream in (sys.stdout, sys.stderr):  # the child must not write the parent's buffers again
-        stream.flush()
-    parent = os.getpid()
-    from cosim.infra import interrupts
+    from cosim.infra import forking, interrupts
 
-    held = interrupts.hold_sigint()  # a Ctrl-C during the fork is raised below, not lost
-    try:
-        pid = os.fork()
-    except BaseException:
-        interrupts.release_sigint(held)
-        raise
-    if pid == 0:  # the child: never returns
-        os.close(read_fd)
-        _child(parent, write_fd, [makers[i] for i in theirs])
-    os.close(write_fd)
+    parent = os.getpid()
+    child_makers = [makers[i] for i in theirs]
+    pid, read_fd, held = forking.fork_reporting(lambda fd: _child(parent, fd, child_makers))
     try:
         try:
-            interrupts.release_sigint(held)
+            interrupts.release_sigint(held)  # a Ctrl-C during the fork is raised here
             out = {i: makers[i]() for i in range(0, len(makers), 2)}
-            received = _read_all(read_fd)
+            received = forking.read_to_end(read_fd)
         finally:
             os.close(read_fd)
     except BaseException:  # an interrupt here: the child goes with it
-        _end(pid, kill=True)
+        forking.reap(pid, kill=True)
         raise
-    _end(pid, kill=False)
+    forking.reap(pid)
     try:
         drawn = pickle.loads(received) if received else None
     except Exception:
@@ -111,22 +98,3 @@ def _child(parent, fd, makers):
         pass
     finally:
         os._exit(0)
-
-
-def _read_all(fd):
-    chunks = []
-    while chunk := os.read(fd, 1 << 20):
-        chunks.append(chunk)
-    return b"".join(chunks)
-
-
-def _end(pid, kill):
-    if kill:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    try:
-        os.waitpid(pid, 0)
-    except ChildProcessError:
-        pass

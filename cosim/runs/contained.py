@@ -39,7 +39,6 @@ folder it left (:func:`cosim.controllers.fmu.sweep_dead_extractions`).
 import mmap
 import os
 import pickle
-import signal
 import struct
 import sys
 import threading
@@ -82,29 +81,17 @@ def fly_scenario(scenario, work, keep_twin=None):
     """
     _warm(scenario)
     rows_fd = os.memfd_create("cosim-rows", os.MFD_CLOEXEC)
-    read_fd, write_fd = os.pipe()
-    for stream in (sys.stdout, sys.stderr):  # the child must not write the parent's buffers again
-        stream.flush()
-    parent = os.getpid()
-    from cosim.infra import interrupts
+    from cosim.infra import forking, interrupts
 
-    held = interrupts.hold_sigint()  # a Ctrl-C during the fork is raised below, not lost
-    try:
-        pid = os.fork()
-    except BaseException:
-        interrupts.release_sigint(held)
-        raise
-    if pid == 0:  # the child: never returns
-        os.close(read_fd)
-        _child(work, write_fd, rows_fd, parent)
-    os.close(write_fd)
+    parent = os.getpid()
+    pid, read_fd, held = forking.fork_reporting(lambda fd: _child(work, fd, rows_fd, parent))
     try:
         try:
-            interrupts.release_sigint(held)
+            interrupts.release_sigint(held)  # a Ctrl-C during the fork is raised here
             messages = _read_messages(read_fd)
             status = os.waitpid(pid, 0)[1]
         except BaseException:  # an interrupt: the child goes with it
-            _kill(pid)
+            forking.reap(pid, kill=True)
             raise
         finally:
             os.close(read_fd)
@@ -213,13 +200,9 @@ class _SharedRows:
 
 def _read_messages(fd):
     """Every complete message the child sent, by kind (a message cut by its death is dropped)."""
-    chunks = []
-    while True:
-        chunk = os.read(fd, 1 << 20)
-        if not chunk:
-            break
-        chunks.append(chunk)
-    data, at, messages = b"".join(chunks), 0, {}
+    from cosim.infra.forking import read_to_end
+
+    data, at, messages = read_to_end(fd), 0, {}
     while at + _LENGTH.size <= len(data):
         (n,) = _LENGTH.unpack_from(data, at)
         if at + _LENGTH.size + n > len(data):
@@ -232,14 +215,6 @@ def _read_messages(fd):
             kind, value = "raised", RuntimeError(f"the run's child sent what cannot be read: {exc}")
         messages[kind] = value
     return messages
-
-
-def _kill(pid):
-    try:
-        os.kill(pid, signal.SIGKILL)
-        os.waitpid(pid, 0)
-    except (ProcessLookupError, ChildProcessError):
-        pass
 
 
 def _how(status):
