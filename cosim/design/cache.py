@@ -79,16 +79,24 @@ def design_hash(gains, model_sha256, weights, gain_bound, options=None):
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
 
-def load(digest):
-    """The cached design of ``digest`` as a :class:`cosim.design.artifact.Design`, or None."""
-    from cosim.design.artifact import Design, arrays_from_dict
-
+def _entry(digest):
+    """The cache file of ``digest`` as a dict when it is one and names that hash, else None."""
     try:
         with open(cache_dir() / f"{digest}.json", encoding="utf-8") as fh:
             entry = json.load(fh)
     except (OSError, ValueError):
         return None
     if not isinstance(entry, dict) or entry.get("design_hash") != digest:
+        return None
+    return entry
+
+
+def load(digest):
+    """The cached design of ``digest`` as a :class:`cosim.design.artifact.Design`, or None."""
+    from cosim.design.artifact import Design, arrays_from_dict
+
+    entry = _entry(digest)
+    if entry is None:
         return None
     artifact = dict(entry.get("artifact") or {})
     table = artifact.pop("comparison", None)
@@ -99,12 +107,8 @@ def load(digest):
 
 def load_failure(digest):
     """The recorded reason the design of ``digest`` could not be solved, or None."""
-    try:
-        with open(cache_dir() / f"{digest}.json", encoding="utf-8") as fh:
-            entry = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    if not isinstance(entry, dict) or entry.get("design_hash") != digest:
+    entry = _entry(digest)
+    if entry is None:
         return None
     failure = entry.get("failure")
     return failure if isinstance(failure, str) and failure else None
