@@ -104,12 +104,14 @@ def summary_lines(explain):
     return lines
 
 
-def main(args):
+def explain_and_print(args, run_dir):
+    """Explain ``run_dir`` with the command line's ``--workers``, ``--scheduler``, ``--horizon``
+    and ``--no-report`` (``cosim explain``, ``cosim run --explain``) and print its summary lines;
+    returns the explanation."""
     from cosim.explain.explanation import explain_run
 
-    check_workers(args.workers)
     explain = explain_run(
-        args.run_dir,
+        run_dir,
         workers=args.workers or default_workers(),
         scheduler=args.scheduler,
         horizon_s=args.horizon,
@@ -117,5 +119,11 @@ def main(args):
     )
     for line in summary_lines(explain):
         print(line)
+    return explain
+
+
+def main(args):
+    check_workers(args.workers)
+    explain_and_print(args, args.run_dir)
     print(f"explain: {args.run_dir / 'explain.json'}")
     return 0

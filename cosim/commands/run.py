@@ -95,19 +95,9 @@ def main(args):
     for line in summary_lines(result):
         print(line)
     if args.explain:
-        from cosim.commands.explain import default_workers
-        from cosim.commands.explain import summary_lines as explain_lines
-        from cosim.explain.explanation import explain_run
+        from cosim.commands.explain import explain_and_print
 
-        explain = explain_run(
-            result.run_dir,
-            workers=args.workers or default_workers(),
-            scheduler=args.scheduler,
-            horizon_s=args.horizon,
-            write_report=not args.no_report,
-        )
-        for line in explain_lines(explain):
-            print(line)
+        explain_and_print(args, result.run_dir)
     m = result.metrics
     if scenario.expect == "fail":
         verdict = (
