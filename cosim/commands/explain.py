@@ -38,16 +38,12 @@ def default_workers():
     in ~1.4 s instead of ~2.6 s in one process), else 1 (in this process). A worker process of a
     pool explains in itself."""
     import multiprocessing
-    import os
 
+    from cosim.infra.forking import usable_cpus
     from cosim.infra.parallel import START_METHOD
 
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cpus = os.cpu_count() or 1
     forks = START_METHOD == "fork" and multiprocessing.parent_process() is None
-    return 2 if cpus >= 2 and forks else 1
+    return 2 if usable_cpus() >= 2 and forks else 1
 
 
 def add_arguments(parser):

@@ -13,6 +13,14 @@ import sys
 from cosim.infra import interrupts
 
 
+def usable_cpus():
+    """The CPUs this process may run on (its affinity where the system tells it, else all)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def fork_reporting(child):
     """Fork a child that runs ``child(write_fd)`` and ends by ``os._exit``.
 

@@ -77,10 +77,9 @@ def _only_thread():
 
 
 def _cpus():
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
+    from cosim.infra.forking import usable_cpus
+
+    return usable_cpus()
 
 
 def _child(parent, fd, makers):
